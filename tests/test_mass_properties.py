@@ -1,0 +1,90 @@
+"""The URDFs carry the papers' mass properties: computed by Drake, compared to the tables."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import MultibodyPlant
+
+from cubli_drake.plant import mass_properties
+from paper_values import CUBE1D, USP, usp_Ibar_c
+
+REL = 1e-9
+
+
+def body_only_inertia_about_O(robot):
+    """Rotational inertia of the body link alone about the pivot corner O (body frame)."""
+    from cubli_drake.plant import _parse_robot  # the same parsing the plant uses
+    from cubli_drake.robots import load_robot
+
+    spec = load_robot(robot)
+    plant = MultibodyPlant(0.0)
+    model = _parse_robot(plant, spec, weld_wheels=False)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    body = plant.GetBodyByName(spec.body, model)
+    M = plant.CalcSpatialInertia(ctx, body.body_frame(), [body.index()])
+    return M.CalcRotationalInertia().CopyToFullMatrix3(), M.get_mass()
+
+
+def test_cube1d_matches_paper000_table1():
+    p = CUBE1D
+    mp = mass_properties("cube1d")
+    assert mp.mass == pytest.approx(p["m_P"] + p["m_w"], rel=REL)
+    # Distance of the centre of mass from the axle (the body x axis through O).
+    d = math.hypot(mp.p_BoBcm[1], mp.p_BoBcm[2])
+    expected_d = (p["m_P"] * p["l_P"] + p["m_w"] * p["l_w"]) / (p["m_P"] + p["m_w"])
+    assert d == pytest.approx(expected_d, rel=REL)
+    # Paper 000 eq. (2): I_C^O = I_P^O + I_W + m_W l_w^2 about the axle.
+    I_CO = p["I_PO"] + p["I_w"] + p["m_w"] * p["l_w"] ** 2
+    assert mp.I_O[0, 0] == pytest.approx(I_CO, rel=REL)
+    # The body alone about the axle is I_P^O (Table 1).
+    I_body, m_body = body_only_inertia_about_O("cube1d")
+    assert m_body == pytest.approx(p["m_P"], rel=REL)
+    assert I_body[0, 0] == pytest.approx(p["I_PO"], rel=REL)
+    assert mp.wheel_axial == pytest.approx([p["I_w"]], rel=REL)
+    np.testing.assert_allclose(mp.wheel_axes_B, [[1.0, 0.0, 0.0]])
+
+
+def test_cubli_usp_matches_paper003_table1_and_eqs_57_58():
+    p = USP
+    mp = mass_properties("cubli_usp")
+    m_c = p["m_s"] + 3 * p["m_w"]  # eq. (64)
+    assert mp.mass == pytest.approx(m_c, rel=REL)
+    # eq. (65): r_c = (m_s r_s + m_w sum r_wi) / m_c, r_s = (l/2)(1,1,1), sum r_wi = l (1,1,1)
+    r_c = (p["m_s"] * p["l"] / 2 + p["m_w"] * p["l"]) / m_c * np.ones(3)
+    np.testing.assert_allclose(mp.p_BoBcm, r_c, rtol=REL)
+    # eqs. (56)-(58): Ibar_c = I_co - I_w.
+    Ibar = mp.I_O - np.diag(mp.wheel_axial)
+    diag, off = usp_Ibar_c()
+    np.testing.assert_allclose(np.diag(Ibar), [diag] * 3, rtol=REL)
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        assert Ibar[i, j] == pytest.approx(off, rel=REL)
+    assert mp.wheel_axial == pytest.approx([p["I_wxx"]] * 3, rel=REL)
+    np.testing.assert_allclose(mp.wheel_axes_B, np.eye(3))
+
+
+def test_cubli_usp_table1_wheel_inertia_is_not_physical():
+    """The printed transverse moment breaks the triangle inequality; ours does not."""
+    assert USP["I_wxx"] > 2 * USP["I_wyy_table"]
+    assert USP["I_wxx"] <= 2 * USP["I_wyy"]
+
+
+def test_cubli_eth_matches_its_documented_parameters():
+    """cubli_eth.urdf's header: 0.15 m, housing 0.80 kg, wheels 0.204 kg / 0.57e-3 kg m^2."""
+    mp = mass_properties("cubli_eth")
+    assert mp.mass == pytest.approx(0.80 + 3 * 0.204, rel=REL)
+    s = 0.15
+    # Wheel i sits on the axis through face centre i, 20 mm inside: its centre has
+    # coordinate 0.02 along axis i and s/2 along the other two.
+    r = (0.80 * s / 2 + 0.204 * (0.02 + 2 * s / 2)) / mp.mass
+    np.testing.assert_allclose(mp.p_BoBcm, [r, r, r], rtol=REL)
+    assert mp.wheel_axial == pytest.approx([0.57e-3] * 3, rel=REL)
+
+
+@pytest.mark.parametrize("robot", ["cube1d", "cubli_usp", "cubli_eth"])
+def test_inertia_about_O_is_physical(robot):
+    I = mass_properties(robot).I_O
+    np.testing.assert_allclose(I, I.T, atol=1e-15)
+    a, b, c = np.linalg.eigvalsh(I)
+    assert a > 0 and c <= a + b
