@@ -76,10 +76,11 @@ class PlantConfig:
     # drake < 1.58 only).  Ignored by continuous plants.
     discrete_contact_approximation: str = "sap"
     # Ground friction coefficients (combined with the cube's own by Drake's rule).
-    # Point-contact stiffness [N/m] of the cube's corner spheres and the ground (each;
-    # Drake combines the two in series).  1e7 keeps the impact of a 30 cm drop well under
-    # 1 mm on the 2 mm corner spheres; Drake's default (1e6) lets it reach ~1.1 mm.
-    point_stiffness: float = 1e7
+    # Point-contact stiffness [N/m] of geometries that set none (the corner spheres and
+    # the ground), for discrete plants.  Drake's default.  At a 1 ms step SAP's near-rigid
+    # regularization caps the effective stiffness well below it (the static sinking on
+    # four spheres is ~0.02 mm, ~2e5 N/m), so it matters only for smaller steps.
+    point_stiffness: float = 1e6
     # Continuous plants with autodiff_safe_contact take their stiffness from this instead:
     # Drake sizes it so that the weight sinks about this much [m].
     penetration_allowance: float = 1e-4
@@ -189,7 +190,6 @@ def add_cube_plant(
         sg_config.default_proximity_properties.point_stiffness = None
     else:
         sg_config.default_proximity_properties.point_stiffness = config.point_stiffness
-        sg_config.default_proximity_properties.margin = 2e-3
     scene_graph.set_config(sg_config)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.gravity])
 
