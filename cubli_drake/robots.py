@@ -35,12 +35,11 @@ class RobotSpecError(ValueError):
 
 def models_dir() -> Path:
     """The folder holding the shipped URDFs, specs and package.xml."""
-    checkout = Path(__file__).resolve().parent.parent / "urdf"
+    here = Path(__file__).resolve().parent
+    checkout = here.parent / "urdf"  # a source checkout or an editable install
     if (checkout / "package.xml").exists():
         return checkout
-    from importlib.resources import files
-
-    return Path(str(files("cubli_drake.models")))
+    return here / "models"  # a regular install: urdf/ is installed as cubli_drake/models
 
 
 @dataclass
