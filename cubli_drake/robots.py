@@ -81,6 +81,20 @@ class ImuMount:
 
 
 @dataclass
+class EncoderSpec:
+    """The wheel encoders and the driver's speed signal (cubli_drake.sensors.WheelEncoder).
+
+    ``velocity``: ``difference`` (counts differenced each sample) or ``driver`` (the motor
+    driver's speed estimate: the true speed plus ``speed_noise``).
+    """
+
+    counts_per_rev: int = 2048
+    rate: float = 200.0  # [Hz]
+    velocity: str = "difference"
+    speed_noise: float = 0.0  # [rad/s] standard deviation, driver mode
+
+
+@dataclass
 class BrakeSpec:
     """A servo-triggered brake pad on one wheel (paper 000 section 2.2)."""
 
@@ -107,6 +121,7 @@ class RobotSpec:
     motor: MotorSpec = field(default_factory=MotorSpec)
     controller_period: float = 0.005  # [s]
     imus: List[ImuMount] = field(default_factory=list)
+    encoder: EncoderSpec = field(default_factory=EncoderSpec)
     brakes: List[BrakeSpec] = field(default_factory=list)
     sources: Dict[str, str] = field(default_factory=dict)
     # Filled in on load, not read from YAML.
@@ -216,6 +231,7 @@ def _validate_spec(spec: RobotSpec) -> None:
             raise RobotSpecError(
                 f"{where}: {tag}.xyz {imu.xyz} lies outside the body [0, {side}]^3"
             )
+    validate_encoder(spec.encoder, where)
     for i, brake in enumerate(spec.brakes):
         tag = f"brakes[{i}]"
         if brake.wheel_joint not in spec.wheel_joints:
@@ -225,6 +241,19 @@ def _validate_spec(spec: RobotSpec) -> None:
             )
         for name in ("servo_delay", "friction_torque", "hold_time"):
             _positive(where, f"{tag}.{name}", getattr(brake, name), allow_zero=True)
+
+
+def validate_encoder(enc: EncoderSpec, where: str = "encoder") -> None:
+    if not (isinstance(enc.counts_per_rev, int) and enc.counts_per_rev > 0):
+        raise RobotSpecError(
+            f"{where}: encoder.counts_per_rev must be a positive integer, got {enc.counts_per_rev!r}"
+        )
+    _positive(where, "encoder.rate", enc.rate)
+    _positive(where, "encoder.speed_noise", enc.speed_noise, allow_zero=True)
+    if enc.velocity not in ("difference", "driver"):
+        raise RobotSpecError(
+            f"{where}: encoder.velocity must be 'difference' or 'driver', got {enc.velocity!r}"
+        )
 
 
 def _validate_urdf(spec: RobotSpec) -> None:

@@ -29,6 +29,13 @@ imus:
     xyz: [0.005, 0.077782, 0.077782]
     rpy: [0.0, 0.0, 0.0]
     rate: 200.0               # Hz; section 3.4 sampling frequency
+encoder:
+  # "The optical encoder of the brushless motor" (paper 000 section 2.3); its resolution
+  # is not given: 2048 counts/rev assumed, differenced at the 200 Hz control loop.
+  counts_per_rev: 2048
+  rate: 200.0
+  velocity: difference
+  speed_noise: 0.0
 brakes:
   - wheel_joint: wheel_joint
     pad_frame: brake_pad

@@ -49,6 +49,13 @@ imus:
     xyz: [0.075, 0.075, 0.148]
     rpy: [0, 0, 0]
     rate: 200.0
+encoder:
+  # Wheel speeds "come directly from the motor controller" (paper 001 section V):
+  # the DEC 36/2's Hall-based speed; its noise (0.5 rad/s) is assumed.
+  counts_per_rev: 48
+  rate: 200.0
+  velocity: driver
+  speed_noise: 0.5
 brakes: []
 sources:
   paper: "shared/papers/gajamohan2013_eth_cubli.txt"

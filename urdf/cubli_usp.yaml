@@ -28,6 +28,13 @@ imus:
     xyz: [0.075, 0.075, 0.145]
     rpy: [0.0, 0.0, 0.0]
     rate: 200.0               # Hz; assumed
+encoder:
+  # Hall sensors of the Maxon EC 45 flat (8 pole pairs x 6 states = 48 per rev); the
+  # paper's second-order observer (section V) turns them into speed.
+  counts_per_rev: 48
+  rate: 200.0
+  velocity: difference
+  speed_noise: 0.0
 brakes: []
 sources:
   paper: "shared/papers/bobrow2021_usp_cubli_quaternion.txt"

@@ -1,0 +1,310 @@
+"""IMU and wheel-encoder models wired to a cube plant.
+
+IMU = Drake's ``Accelerometer`` and ``Gyroscope`` (ideal, in the sensor frame S) followed
+by ``ImuErrorModel``, a discrete system sampled at the IMU rate that adds the errors of a
+MEMS part: white noise (given as a density), constant bias, bias random walk, scale error,
+saturation and quantization.  The noise comes from Drake ``RandomSource`` systems, so a
+simulation is reproducible from ``diagram.SetRandomContext(context, RandomGenerator(seed))``.
+
+Sign convention (tested): an accelerometer reads specific force, the acceleration of the
+sensor minus gravity, in its own frame.  At rest it reads +9.81 m/s^2 along the world's
+up axis (gravity's reaction from the support), e.g. (0, 0, +9.81) for a sensor whose z
+axis points up.  The gyroscope reads the body's angular velocity in the sensor frame.
+
+Defaults are the InvenSense MPU-6050 (datasheet PS-MPU-6000A-00 rev. 3.4, section 6.1-6.2),
+the IMU of papers 000 and 001, at full-scale ranges that a jumping cube needs:
+  gyro:  +-2000 deg/s (FS_SEL = 3), 16.4 LSB/(deg/s), rate noise 0.005 deg/s/sqrt(Hz),
+         zero-rate output tolerance +-20 deg/s, sensitivity tolerance +-3 %;
+  accel: +-4 g (AFS_SEL = 1), 8192 LSB/g, noise 400 ug/sqrt(Hz),
+         zero-g tolerance +-50 mg (x, y) and +-80 mg (z), sensitivity tolerance +-3 %.
+The default gyro bias lies inside the ZRO tolerance and is what the estimators must
+find.  The default accelerometer bias is a residual after the one-time calibration every
+balancing cube needs (a few mg): the raw +-50 mg tolerance would tilt any single-IMU
+estimate by bias / g (50 mg = 2.9 deg), which no filter can see.  The bias random walks
+are not in the datasheet and are assumed (typical of consumer MEMS parts).
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain, RandomSource
+from pydrake.systems.sensors import Accelerometer, Gyroscope
+
+from .plant import CubePlant
+from .robots import EncoderSpec, ImuMount, validate_encoder
+
+DEG = math.pi / 180.0
+G0 = 9.80665  # m/s^2 per g, for datasheet units
+
+
+class SensorConfigError(ValueError):
+    """A sensor option is invalid; the message names the option and the value."""
+
+
+@dataclass
+class AxisErrors:
+    """Error model of one 3-axis sensor (all SI: rad/s for a gyro, m/s^2 for an accel)."""
+
+    noise_density: float = 0.0  # white noise [unit / sqrt(Hz)]
+    bias: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # [unit]
+    bias_random_walk: float = 0.0  # [unit / s / sqrt(Hz)] = [unit / sqrt(s)] per sqrt(s)
+    scale_error: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # fraction
+    full_scale: float = math.inf  # saturation at +-full_scale [unit]
+    lsb: float = 0.0  # quantization step [unit]; 0 = none
+
+
+def mpu6050_gyro() -> AxisErrors:
+    return AxisErrors(
+        noise_density=0.005 * DEG,  # 8.73e-5 rad/s/sqrt(Hz)
+        bias=[0.5 * DEG, -0.3 * DEG, 0.2 * DEG],  # within the +-20 deg/s ZRO tolerance
+        bias_random_walk=1e-5,  # rad/s/sqrt(s), assumed
+        scale_error=[0.0, 0.0, 0.0],
+        full_scale=2000 * DEG,
+        lsb=DEG / 16.4,
+    )
+
+
+def mpu6050_accel() -> AxisErrors:
+    return AxisErrors(
+        noise_density=400e-6 * G0,  # 3.92e-3 m/s^2/sqrt(Hz)
+        # residual after calibration (raw tolerance +-50 mg x, y; +-80 mg z): 0.2 deg of tilt
+        bias=[0.003 * G0, -0.002 * G0, 0.004 * G0],
+        bias_random_walk=1e-4,  # m/s^2/sqrt(s), assumed
+        scale_error=[0.0, 0.0, 0.0],
+        full_scale=4 * G0,
+        lsb=G0 / 8192,
+    )
+
+
+@dataclass
+class ImuConfig:
+    """One IMU's sampling and errors.  ``ideal()`` turns every error off."""
+
+    rate: float = 200.0  # Hz; paper 000 section 3.4
+    gyro: AxisErrors = field(default_factory=mpu6050_gyro)
+    accel: AxisErrors = field(default_factory=mpu6050_accel)
+
+    @staticmethod
+    def ideal(rate: float = 200.0) -> "ImuConfig":
+        return ImuConfig(rate=rate, gyro=AxisErrors(), accel=AxisErrors())
+
+    def validate(self, where: str = "imu") -> None:
+        if not (math.isfinite(self.rate) and self.rate > 0):
+            raise SensorConfigError(f"{where}.rate: {self.rate!r} must be a positive rate in Hz")
+        for kind in ("gyro", "accel"):
+            e = getattr(self, kind)
+            for name in ("noise_density", "bias_random_walk", "lsb"):
+                v = getattr(e, name)
+                if not (math.isfinite(v) and v >= 0):
+                    raise SensorConfigError(f"{where}.{kind}.{name}: {v!r} must be >= 0")
+            if not e.full_scale > 0:
+                raise SensorConfigError(f"{where}.{kind}.full_scale: {e.full_scale!r} must be > 0")
+            for name in ("bias", "scale_error"):
+                if len(getattr(e, name)) != 3:
+                    raise SensorConfigError(f"{where}.{kind}.{name}: needs 3 numbers")
+
+
+class ImuErrorModel(LeafSystem):
+    """Samples ideal accelerometer and gyroscope signals and adds a MEMS part's errors.
+
+    Input ports: ``accel_true``, ``gyro_true`` (sensor frame), ``noise`` (12 independent
+    unit Gaussians: white accel, white gyro, accel bias walk, gyro bias walk).
+    Output ports: ``accel``, ``gyro`` (the held measurements) and ``bias`` (the true
+    accel and gyro biases, 6, for scoring estimators).
+
+    Discrete noise: a white density N sampled every T has standard deviation N / sqrt(T);
+    a bias random walk of density K moves by K sqrt(T) per sample.
+    """
+
+    def __init__(self, config: ImuConfig):
+        super().__init__()
+        config.validate()
+        self._config = config
+        self._period = 1.0 / config.rate
+        self._accel_in = self.DeclareVectorInputPort("accel_true", 3)
+        self._gyro_in = self.DeclareVectorInputPort("gyro_true", 3)
+        self._noise_in = self.DeclareVectorInputPort("noise", 12)
+        a, g = config.accel, config.gyro
+        x0 = np.concatenate([np.zeros(6), a.bias, g.bias])
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        # The first sample exists at t = 0, so nobody reads an all-zero accelerometer.
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclareVectorOutputPort("accel", 3, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[0:3]), prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("gyro", 3, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[3:6]), prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("bias", 6, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[6:12]), prerequisites_of_calc={self.xd_ticket()})
+        sqrt_T = math.sqrt(self._period)
+        self._white = np.array([a.noise_density] * 3 + [g.noise_density] * 3) / sqrt_T
+        self._walk = np.array([a.bias_random_walk] * 3 + [g.bias_random_walk] * 3) * sqrt_T
+        self._scale = 1.0 + np.array(list(a.scale_error) + list(g.scale_error))
+        self._full = np.array([a.full_scale] * 3 + [g.full_scale] * 3)
+        self._lsb = np.array([a.lsb] * 3 + [g.lsb] * 3)
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def _measure(self, context, bias, noise):
+        true = np.concatenate([self._accel_in.Eval(context), self._gyro_in.Eval(context)])
+        m = self._scale * true + bias + self._white * noise[0:6]
+        m = np.clip(m, -self._full, self._full)
+        q = self._lsb > 0
+        m[q] = np.round(m[q] / self._lsb[q]) * self._lsb[q]
+        return m
+
+    def _initialize(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).value()
+        bias = x[6:12]
+        discrete_state.set_value(self._state, np.concatenate([self._measure(context, bias, np.zeros(12)), bias]))
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).value()
+        noise = self._noise_in.Eval(context)
+        bias = x[6:12] + self._walk * noise[6:12]
+        discrete_state.set_value(self._state, np.concatenate([self._measure(context, bias, noise), bias]))
+
+
+@dataclass
+class ImuHandles:
+    """What ``add_imu`` made: the measurement ports and the sensor's pose on the body."""
+
+    name: str
+    X_BS: RigidTransform
+    accel: object  # OutputPort, sensor frame, m/s^2
+    gyro: object  # OutputPort, sensor frame, rad/s
+    bias: object  # OutputPort, the true biases (accel 3, gyro 3)
+    error_model: ImuErrorModel
+    rate: float
+
+
+def mount_pose(mount: ImuMount) -> RigidTransform:
+    return RigidTransform(RollPitchYaw(mount.rpy), np.asarray(mount.xyz, float))
+
+
+def add_imu(
+    builder: DiagramBuilder,
+    cube: CubePlant,
+    mount: ImuMount,
+    config: Optional[ImuConfig] = None,
+) -> ImuHandles:
+    """Add one IMU at ``mount`` (pose on the cube body) sampled at ``config.rate``."""
+    config = config or ImuConfig(rate=mount.rate)
+    config.validate(f"imu '{mount.name}'")
+    side = cube.robot.cube_side
+    if any(not (0.0 <= c <= side) for c in mount.xyz):
+        raise SensorConfigError(
+            f"imu '{mount.name}'.xyz {list(mount.xyz)} lies outside the body [0, {side}]^3"
+        )
+    plant = cube.plant
+    X_BS = mount_pose(mount)
+    gravity = plant.gravity_field().gravity_vector()
+    accel = builder.AddSystem(Accelerometer(cube.body, X_BS, gravity))
+    accel.set_name(f"{mount.name}_accelerometer")
+    gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
+    gyro.set_name(f"{mount.name}_gyroscope")
+    builder.Connect(plant.get_body_poses_output_port(), accel.get_body_poses_input_port())
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.get_body_velocities_input_port())
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
+    errors = builder.AddSystem(ImuErrorModel(config))
+    errors.set_name(f"{mount.name}_errors")
+    noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / config.rate))
+    noise.set_name(f"{mount.name}_noise")
+    builder.Connect(accel.get_measurement_output_port(), errors.GetInputPort("accel_true"))
+    builder.Connect(gyro.get_measurement_output_port(), errors.GetInputPort("gyro_true"))
+    builder.Connect(noise.get_output_port(), errors.GetInputPort("noise"))
+    return ImuHandles(
+        name=mount.name,
+        X_BS=X_BS,
+        accel=errors.GetOutputPort("accel"),
+        gyro=errors.GetOutputPort("gyro"),
+        bias=errors.GetOutputPort("bias"),
+        error_model=errors,
+        rate=config.rate,
+    )
+
+
+# ----------------------------------------------------------------------------- encoder
+
+
+# The encoder's configuration is hardware, so it lives in the robot spec.
+EncoderConfig = EncoderSpec
+
+
+class WheelEncoder(LeafSystem):
+    """Quantized wheel angles and a wheel-speed signal, sampled at ``config.rate``.
+
+    Input ``wheel_state``: [angles (n); speeds (n)] relative to the body; input ``noise``
+    (n unit Gaussians, driver mode).  Outputs ``angle`` (n, quantized to 2 pi / counts)
+    and ``speed`` (n).
+    """
+
+    def __init__(self, num_wheels: int, config: EncoderConfig):
+        super().__init__()
+        validate_encoder(config, "encoder")
+        self._n = num_wheels
+        self._config = config
+        self._period = 1.0 / config.rate
+        self._step = 2 * math.pi / config.counts_per_rev
+        self._state_in = self.DeclareVectorInputPort("wheel_state", 2 * num_wheels)
+        self._noise_in = self.DeclareVectorInputPort("noise", num_wheels)
+        self._x = self.DeclareDiscreteState(2 * num_wheels)  # [angle; speed]
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        n = num_wheels
+        self.DeclareVectorOutputPort("angle", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).value()[:n]), prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("speed", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).value()[n:]), prerequisites_of_calc={self.xd_ticket()})
+
+    def _quantize(self, angle):
+        return np.floor(angle / self._step) * self._step
+
+    def _initialize(self, context, discrete_state):
+        x = self._state_in.Eval(context)
+        discrete_state.set_value(self._x, np.concatenate([self._quantize(x[: self._n]), np.zeros(self._n)]))
+
+    def _update(self, context, discrete_state):
+        x = self._state_in.Eval(context)
+        prev = context.get_discrete_state(self._x).value()
+        angle = self._quantize(x[: self._n])
+        if self._config.velocity == "difference":
+            speed = (angle - prev[: self._n]) / self._period
+        else:
+            speed = x[self._n:] + self._config.speed_noise * self._noise_in.Eval(context)
+        discrete_state.set_value(self._x, np.concatenate([angle, speed]))
+
+
+@dataclass
+class EncoderHandles:
+    angle: object
+    speed: object
+    system: WheelEncoder
+
+
+def add_wheel_encoders(
+    builder: DiagramBuilder, cube: CubePlant, config: Optional[EncoderConfig] = None
+) -> EncoderHandles:
+    """Encoders on every wheel of ``cube``, reading the plant's state through a selector."""
+    config = config or cube.robot.encoder
+    plant = cube.plant
+    n = len(cube.wheel_joints)
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    select = np.zeros((2 * n, nq + nv))
+    for i, joint in enumerate(cube.wheel_joints):
+        select[i, joint.position_start()] = 1.0
+        select[n + i, nq + joint.velocity_start()] = 1.0
+    selector = builder.AddSystem(MatrixGain(select))
+    selector.set_name("wheel_state_selector")
+    builder.Connect(plant.get_state_output_port(), selector.get_input_port())
+    encoder = builder.AddSystem(WheelEncoder(n, config))
+    encoder.set_name("wheel_encoders")
+    noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, n, 1.0 / config.rate))
+    noise.set_name("wheel_encoder_noise")
+    builder.Connect(selector.get_output_port(), encoder.GetInputPort("wheel_state"))
+    builder.Connect(noise.get_output_port(), encoder.GetInputPort("noise"))
+    return EncoderHandles(encoder.GetOutputPort("angle"), encoder.GetOutputPort("speed"), encoder)
