@@ -3,7 +3,8 @@
 Two motions: ``rest`` (held still: the cube hangs from its corner on the ball pivot,
 or lies on the floor on the hinge) and ``rocking`` (on the hinge, driven through
 theta(t) = A sin(2 pi f t) about upright by a stiff PD torque on the axle, the fast
-motion that separates a single IMU from paper 001's six).
+motion that separates a single IMU from paper 001's six).  The rocking starts after the
+estimators' start-up window, during which the cube is held still as on a real robot.
 """
 
 import math
@@ -23,32 +24,40 @@ from .sensors import ImuConfig
 
 
 class HingeRocker(LeafSystem):
-    """Generalized force on the hinge that makes it follow A sin(2 pi f t).
+    """Generalized force on the hinge that makes it follow A sin(2 pi f (t - start)).
 
-    tau = I (theta_ref'' + kd e' + kp e) with I the robot's moment about the axle (from
-    the plant's mass properties), natural frequency ``omega`` and damping ratio 1.
-    Output ``generalized_force`` has the plant's nv entries, non-zero only at the hinge.
+    tau = I (theta_ref'' + kd e' + kp e) - tau_gravity, with I the robot's moment about
+    the axle (from the plant's mass properties), natural frequency ``omega``, damping
+    ratio 1, and the plant's own gravity generalized force cancelled.  Output
+    ``generalized_force`` has the plant's nv entries, non-zero only at the hinge.
     """
 
-    def __init__(self, nq: int, nv: int, q_index: int, v_index: int, inertia: float,
-                 amplitude: float, frequency_hz: float, omega: float = 60.0):
+    def __init__(self, plant, q_index: int, v_index: int, inertia: float,
+                 amplitude: float, frequency_hz: float, omega: float = 60.0, start: float = 0.0):
         super().__init__()
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self._plant = plant
+        self._scratch = plant.CreateDefaultContext()
         self._state = self.DeclareVectorInputPort("state", nq + nv)
         self._nq, self._nv, self._qi, self._vi = nq, nv, q_index, v_index
         self._I, self._A, self._w = inertia, amplitude, 2 * math.pi * frequency_hz
         self._kp, self._kd = omega * omega, 2 * omega
+        self._start = start
         self.DeclareVectorOutputPort("generalized_force", nv, self._calc)
 
     def _calc(self, context, out):
         x = self._state.Eval(context)
-        t = context.get_time()
-        ref = self._A * math.sin(self._w * t)
-        ref_d = self._A * self._w * math.cos(self._w * t)
-        ref_dd = -self._A * self._w ** 2 * math.sin(self._w * t)
+        t = context.get_time() - self._start
+        on = 1.0 if t >= 0.0 else 0.0  # held at zero before the start
+        ref = on * self._A * math.sin(self._w * t)
+        ref_d = on * self._A * self._w * math.cos(self._w * t)
+        ref_dd = -on * self._A * self._w ** 2 * math.sin(self._w * t)
         e = ref - x[self._qi]
         e_d = ref_d - x[self._nq + self._vi]
+        self._plant.SetPositions(self._scratch, x[: self._nq])
+        gravity = self._plant.CalcGravityGeneralizedForces(self._scratch)
         tau = np.zeros(self._nv)
-        tau[self._vi] = self._I * (ref_dd + self._kd * e_d + self._kp * e)
+        tau[self._vi] = self._I * (ref_dd + self._kd * e_d + self._kp * e) - gravity[self._vi]
         out.SetFromVector(tau)
 
 
@@ -104,10 +113,9 @@ def run_estimator_study(
     if motion == "rocking":
         mp = mass_properties(cube.robot)
         rocker = b.AddSystem(HingeRocker(
-            plant.num_positions(), plant.num_velocities(),
-            cube.pivot_joint.position_start(), cube.pivot_joint.velocity_start(),
+            plant, cube.pivot_joint.position_start(), cube.pivot_joint.velocity_start(),
             inertia=float(mp.I_O[0, 0]), amplitude=math.radians(amplitude_deg),
-            frequency_hz=frequency_hz))
+            frequency_hz=frequency_hz, start=bias_window))
         rocker.set_name("hinge_rocker")
         b.Connect(plant.get_state_output_port(), rocker.get_input_port())
         b.Connect(rocker.get_output_port(), plant.get_applied_generalized_force_input_port())

@@ -30,7 +30,7 @@ def eth_at_rest():
 
 @pytest.fixture(scope="module")
 def eth_rocking():
-    return run_estimator_study("cubli_eth", "rocking", duration=6.0, seed=4)
+    return run_estimator_study("cubli_eth", "rocking", duration=7.0, seed=4)
 
 
 @pytest.mark.parametrize("name", ["ahrs", "complementary", "multi_accelerometer"])
