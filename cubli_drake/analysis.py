@@ -28,6 +28,12 @@ from .plant import (
 from .robots import RobotSpec
 
 DEFAULT_DISCRETE_STEP = 1e-3  # s; used where only a discrete plant has the equilibrium
+NOTES = {
+    "free": ("free pivot: compliant point contact whose regularized friction has zero "
+             "force and zero gradient at zero slip, so this linear model is a cube on "
+             "ice (its tilt poles are those of a frictionless sliding base); use the "
+             "ball or hinge pivot for a sticking contact"),
+}
 
 
 class AnalysisError(RuntimeError):
@@ -80,6 +86,7 @@ class Linearization:
             "controllability_rank": int(self.controllability_rank()),
             "uncontrollable_modes": self.uncontrollable_modes(),
             "equilibrium_residual": float(self.equilibrium_residual),
+            "note": NOTES.get(self.pivot, ""),
         }
 
 
@@ -88,25 +95,28 @@ def _sorted(ev: np.ndarray) -> np.ndarray:
     return ev[np.lexsort((ev.imag, ev.real))]
 
 
-# Relative tolerances of the two rank tests.  Exactly uncontrollable modes (a conserved
+# Relative tolerance of the Krylov rank test.  Exactly uncontrollable modes (a conserved
 # momentum) sit at ~1e-16; weakly controllable ones (a body pressed on a stiff joint
-# limit, ~1e-11 in the PBH measure) are still controllable in the linear model.
+# limit, ~1e-7 here) are still controllable in the linear model.
 KRYLOV_RTOL = 1e-10
-PBH_RTOL = 1e-12
 
 
-def controllable_subspace_dim(A: np.ndarray, B: np.ndarray, rtol: float = KRYLOV_RTOL) -> int:
-    """Dimension of the controllable subspace, by orthogonal Krylov iteration.
+def controllable_basis(A: np.ndarray, B: np.ndarray, rtol: float = KRYLOV_RTOL) -> np.ndarray:
+    """Orthonormal basis (columns) of the controllable subspace, by Krylov iteration.
 
     More robust than the rank of [B, AB, A^2 B, ...], whose columns span many orders of
-    magnitude for a cube (wheel inertias are ~100x smaller than the body's).  Each new
-    block A V (V orthonormal) is measured relative to |A|, the first (B) to |B|.
+    magnitude for a cube (wheel inertias are ~100x smaller than the body's).  Each input
+    column is normalized on its own, and each new block A V (V orthonormal) is measured
+    relative to |A|.
     """
     n = A.shape[0]
     norm_A = max(np.linalg.norm(A, 2), 1e-300)
     basis = np.zeros((n, 0))
-    block = B / max(np.linalg.norm(B, 2), 1e-300)
+    cols = np.linalg.norm(B, axis=0)
+    block = B[:, cols > 0] / cols[cols > 0]
     for _ in range(n):
+        if block.shape[1] == 0:
+            break
         block = block - basis @ (basis.T @ block)
         u, s, _ = np.linalg.svd(block, full_matrices=False)
         new = u[:, s > rtol]
@@ -117,7 +127,12 @@ def controllable_subspace_dim(A: np.ndarray, B: np.ndarray, rtol: float = KRYLOV
         if basis.shape[1] >= n:
             break
         block = A @ new / norm_A
-    return int(min(basis.shape[1], n))
+    return basis[:, :n]
+
+
+def controllable_subspace_dim(A: np.ndarray, B: np.ndarray, rtol: float = KRYLOV_RTOL) -> int:
+    """Dimension of the controllable subspace (see ``controllable_basis``)."""
+    return int(controllable_basis(A, B, rtol).shape[1])
 
 
 def pbh_uncontrollable(
@@ -125,35 +140,33 @@ def pbh_uncontrollable(
     B: np.ndarray,
     time_step: float = 0.0,
     state_names: Optional[List[str]] = None,
-    rtol: float = PBH_RTOL,
 ) -> List[dict]:
-    """Eigenvalues that fail the PBH rank test, each with its left null vector.
+    """The uncontrollable modes: eigenvalues of A on the complement of the controllable
+    subspace, each with a left eigenvector w (w^T A = s w^T, w^T B = 0).
 
-    A left eigenvector w (w^T A = s w^T) with w^T B = 0 is a combination of states that
-    the input cannot move: for a cube on its corner, the angular momentum about the
-    vertical (paper 001 section VI, paper 003 section III).
+    In the orthonormal Kalman coordinates [V, V_perp] A is block upper triangular, so
+    the eigenvalues of V_perp^T A V_perp are exactly the modes the input cannot move
+    (the PBH test fails for each), with their algebraic multiplicity, and
+    w = V_perp w_u for a left eigenvector w_u of that block.  On a corner: the angular
+    momentum about the vertical (paper 001 section VI, paper 003 section III).
     """
     n = A.shape[0]
-    scale = np.linalg.norm(np.hstack([A, B]), 2)
+    V = controllable_basis(A, B)
+    if V.shape[1] >= n:
+        return []
+    # The complement: the null space of V^T (orthonormal, n - r columns).
+    perp = scipy.linalg.null_space(V.T)
+    Au = perp.T @ A @ perp
+    ev, W = np.linalg.eig(Au.T)  # left eigenvectors of Au
     out = []
-    seen: List[complex] = []
-    for s in np.linalg.eigvals(A):
-        if any(abs(s - t) <= 1e-6 * max(scale, 1.0) for t in seen):
-            continue
-        seen.append(s)
-        M = np.hstack([s * np.eye(n) - A, B.astype(complex)])
-        _, sv, vh = np.linalg.svd(M.conj().T)  # right null space of M^H = left of M
-        small = sv < rtol * scale
-        deficient = int(np.sum(small))
-        if deficient == 0:
-            continue
-        w = vh[-1].conj()
+    for k in np.argsort(ev.real):
+        s = complex(ev[k])
+        w = perp @ W[:, k]
         w = w / w[np.argmax(np.abs(w))]
-        ev = np.log(complex(s)) / time_step if time_step > 0 else complex(s)
+        ct = np.log(s) / time_step if time_step > 0 else s
         mode = {
-            "eigenvalue": [float(ev.real), float(ev.imag)],
-            "multiplicity": deficient,
-            "left_vector": [float(c.real) for c in w],
+            "eigenvalue": [float(ct.real), float(ct.imag)],
+            "left_vector": [[float(c.real), float(c.imag)] for c in w],
         }
         if state_names:
             big = np.argsort(-np.abs(w))[:4]
@@ -291,8 +304,7 @@ def _settle_on_contact(cube: CubePlant, plant_context) -> None:
     def accel(p):
         plant.SetFreeBodyPose(plant_context, cube.body, pose(p))
         vdot = plant.EvalTimeDerivatives(plant_context).get_generalized_velocity().CopyToVector()
-        v_start = cube.body.floating_velocities_start_in_v() if hasattr(
-            cube.body, "floating_velocities_start_in_v") else cube.body.floating_velocities_start() - plant.num_positions()
+        v_start = cube.body.floating_velocities_start_in_v()
         w = vdot[v_start:v_start + 3]
         a = vdot[v_start + 3:v_start + 6]
         return np.array([a[2], w[0] * 0.1, w[1] * 0.1])

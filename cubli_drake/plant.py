@@ -294,6 +294,8 @@ def _mass_properties_cached(spec_path: str) -> MassProperties:
         axis_F = joint.revolute_axis()
         R_BF = joint.frame_on_parent().CalcPoseInBodyFrame(context).rotation()
         axis_B = R_BF.multiply(axis_F)
+        # About the wheel frame's origin, which is on the spin axis (the joint's child
+        # frame is the wheel frame): the axial moment the joint sees.
         I_Wcm = wheel.default_spatial_inertia().CalcRotationalInertia().CopyToFullMatrix3()
         R_BW = plant.CalcRelativeTransform(context, body.body_frame(), wheel.body_frame()).rotation()
         I_B = R_BW.matrix() @ I_Wcm @ R_BW.matrix().T
@@ -397,7 +399,10 @@ def support_points(cube: CubePlant) -> List[SupportPoint]:
 def _nearest_support(cube: CubePlant, p_B: np.ndarray) -> SupportPoint:
     points = support_points(cube)
     if not points:
-        return SupportPoint(np.asarray(p_B, float), 0.0)
+        raise PlantConfigError(
+            f"{cube.robot.name}: the body has no sphere or box collision geometry, so the "
+            "free pivot has nothing to rest on"
+        )
     return min(points, key=lambda s: np.linalg.norm(s.p_B - p_B))
 
 
@@ -405,15 +410,19 @@ def _rotation_taking(u: np.ndarray, v: np.ndarray) -> RotationMatrix:
     """The smallest rotation that takes unit vector u to unit vector v."""
     u = u / np.linalg.norm(u)
     v = v / np.linalg.norm(v)
-    axis = np.cross(u, v)
-    s, c = np.linalg.norm(axis), float(u @ v)
-    if s < 1e-12:
-        if c > 0:
-            return RotationMatrix()
-        perp = np.cross(u, [1.0, 0, 0])
+    c = float(u @ v)
+    if c < 0.0:
+        # Near antiparallel the cross product loses accuracy: turn u half a turn about an
+        # axis perpendicular to it, then take the small rotation from -u to v.
+        perp = np.cross(u, [1.0, 0.0, 0.0])
         if np.linalg.norm(perp) < 1e-6:
-            perp = np.cross(u, [0, 1.0, 0])
-        return RotationMatrix(AngleAxis(np.pi, perp / np.linalg.norm(perp)))
+            perp = np.cross(u, [0.0, 1.0, 0.0])
+        half_turn = RotationMatrix(AngleAxis(np.pi, perp / np.linalg.norm(perp)))
+        return _rotation_taking(-u, v).multiply(half_turn)
+    axis = np.cross(u, v)
+    s = np.linalg.norm(axis)
+    if s < 1e-15:
+        return RotationMatrix()
     return RotationMatrix(AngleAxis(np.arctan2(s, c), axis / s))
 
 
@@ -445,7 +454,15 @@ def equilibrium_pose(cube: CubePlant, name: str) -> RigidTransform:
         s = _nearest_support(cube, np.zeros(3))
         R = _edge_frame(com, s.p_B).rotation().inverse()
     p = np.array([0.0, 0.0, s.radius]) - R.multiply(s.p_B)
-    return RigidTransform(R, p)
+    X_WB = RigidTransform(R, p)
+    lowest = min(X_WB.multiply(q.p_B)[2] - q.radius for q in support_points(cube))
+    if lowest < -1e-9:
+        raise PlantConfigError(
+            f"{cube.robot.name}: equilibrium {name!r} would sink a collision geometry "
+            f"{-lowest * 1e3:.3f} mm into the ground; the free equilibria assume collision "
+            "spheres tangent to the faces at the corners, as in the shipped URDFs"
+        )
+    return X_WB
 
 
 def set_equilibrium(cube: CubePlant, plant_context, name: str) -> None:

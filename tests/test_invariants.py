@@ -79,11 +79,24 @@ def test_momentum_about_body_diagonal_conserved_with_wheels_fixed():
         R = physics.body_pose(cube, pc).rotation()
         return physics.angular_momentum_about_origin(cube, pc) @ R.multiply(d_B)
 
+    mp = mass_properties("cubli_usp")
+    Ibar = mp.I_O - np.diag(mp.wheel_axial)  # paper 003 eq. (56)
+
+    def h_vertical_paper():
+        """Eqs. (80)-(81): H_z = (Ibar_c w) . g', which leaves out the fixed wheels' spin."""
+        R = physics.body_pose(cube, pc).rotation().matrix()
+        w_B = R.T @ cube.pivot_joint.get_angular_velocity(pc)
+        return (Ibar @ w_B) @ (R.T @ [0, 0, 1.0])
+
     H0 = physics.angular_momentum_about_origin(cube, pc)
-    h0 = h_diag()
-    out = run(sim, np.linspace(0.05, 5.0, 100), h_diag)
-    assert np.max(np.abs(out - h0)) / np.linalg.norm(H0) < RTOL
+    h0, hp0 = h_diag(), h_vertical_paper()
+    out = run(sim, np.linspace(0.05, 5.0, 100), lambda: [h_diag(), h_vertical_paper(),
+              physics.angular_momentum_about_origin(cube, pc)[2]])
+    assert np.max(np.abs(out[:, 0] - h0)) / np.linalg.norm(H0) < RTOL
     assert abs(h0) > 0.1 * np.linalg.norm(H0)
+    # The plant's vertical momentum is conserved; the paper's eq. (80) version is not.
+    assert np.max(np.abs(out[:, 2] - H0[2])) / np.linalg.norm(H0) < RTOL
+    assert np.max(np.abs(out[:, 1] - hp0)) / np.linalg.norm(H0) > 1e-2
 
 
 @pytest.mark.parametrize("q, duration", [(Q_S, 5.0), (Q_U, 1.5)], ids=["q_s", "q_u"])

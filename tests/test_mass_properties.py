@@ -64,10 +64,23 @@ def test_cubli_usp_matches_paper003_table1_and_eqs_57_58():
     np.testing.assert_allclose(mp.wheel_axes_B, np.eye(3))
 
 
-def test_cubli_usp_table1_wheel_inertia_is_not_physical():
-    """The printed transverse moment breaks the triangle inequality; ours does not."""
+def test_cubli_usp_wheel_carries_the_physical_transverse_moment():
+    """Table 1's transverse moment breaks the triangle inequality; the URDF's does not
+    and is the thin-disc value (docs/paper-notes.md)."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from cubli_drake.plant import _parse_robot
+    from cubli_drake.robots import load_robot
+
     assert USP["I_wxx"] > 2 * USP["I_wyy_table"]
-    assert USP["I_wxx"] <= 2 * USP["I_wyy"]
+    spec = load_robot("cubli_usp")
+    plant = MultibodyPlant(0.0)
+    model = _parse_robot(plant, spec, weld_wheels=False)
+    plant.Finalize()
+    wheel = plant.GetBodyByName("wheel_1", model)
+    I = wheel.default_rotational_inertia()
+    moments = np.diag(I.CopyToFullMatrix3())
+    np.testing.assert_allclose(moments, [USP["I_wxx"], USP["I_wyy"], USP["I_wyy"]], rtol=REL)
+    assert I.CouldBePhysicallyValid()
 
 
 def test_cubli_eth_matches_its_documented_parameters():
@@ -83,8 +96,14 @@ def test_cubli_eth_matches_its_documented_parameters():
 
 
 @pytest.mark.parametrize("robot", ["cube1d", "cubli_usp", "cubli_eth"])
-def test_inertia_about_O_is_physical(robot):
-    I = mass_properties(robot).I_O
-    np.testing.assert_allclose(I, I.T, atol=1e-15)
-    a, b, c = np.linalg.eigvalsh(I)
-    assert a > 0 and c <= a + b
+def test_every_link_is_physical_in_drake(robot):
+    from cubli_drake.plant import _parse_robot
+    from cubli_drake.robots import load_robot
+
+    plant = MultibodyPlant(0.0)
+    model = _parse_robot(plant, load_robot(robot), weld_wheels=False)
+    plant.Finalize()
+    for index in plant.GetBodyIndices(model):
+        body = plant.get_body(index)
+        assert body.default_mass() > 0
+        assert body.default_spatial_inertia().IsPhysicallyValid(), body.name()

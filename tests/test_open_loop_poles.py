@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from cubli_drake.analysis import controllable_subspace_dim, linearize
+from cubli_drake.analysis import controllable_subspace_dim, linearize, pbh_uncontrollable
 from cubli_drake.plant import mass_properties
 from paper_values import CUBE1D, G, usp_Ibar_c, usp_m_g_rc
 
-REL = 0.005  # the issue's 0.5 %
+REL = 1e-6  # the issue asks 0.5 %; the plant carries the tables exactly
 
 
 def unstable(ev, tol=1e-6):
@@ -80,11 +80,13 @@ def test_corner_uncontrollable_mode_is_vertical_angular_momentum():
     assert lin.controllability_rank() < lin.state_dim
     modes = lin.uncontrollable_modes()
     assert modes, "expected an uncontrollable mode"
-    zero = [m for m in modes if abs(m["eigenvalue"][0]) < 1e-9]
-    assert zero
-    # The left null vector, in velocity coordinates, is the vertical angular momentum:
+    # Two modes at 0: H_z and its integral (a Jordan chain), n - rank of them.
+    assert len(modes) == lin.state_dim - lin.controllability_rank() == 2
+    zero = [m for m in modes if abs(complex(*m["eigenvalue"])) < 1e-6]
+    assert len(zero) == 2
+    # The left eigenvector, in velocity coordinates, is the vertical angular momentum:
     # H_z = e_z . (I_co w + I_w w_wheels along their axes).
-    w = np.array(zero[0]["left_vector"])
+    w = np.array([re for re, im in zero[0]["left_vector"]])
     names = lin.state_names
     vel = [i for i, n in enumerate(names) if n.endswith(("_wx", "_wy", "_wz", "_w"))]
     assert np.linalg.norm(w[vel]) > 0.99 * np.linalg.norm(w)
@@ -114,6 +116,24 @@ def test_edge_balancing_is_controllable_with_one_wheel():
         lin = linearize(robot, "hinge", "upright", joint_damping=False)
         assert lin.controllability_rank() == lin.state_dim
         assert len(unstable(lin.eigenvalues())) == 1
+
+
+def test_pbh_finds_modes_next_to_controllable_ones():
+    """A mode at -0.5 beside a fast controllable one (the reviewer's counterexample to
+    merging eigenvalues by an absolute radius), and a Jordan chain at 0."""
+    A = np.diag([0.0, -0.5, -1e6])
+    B = np.array([[1.0], [0.0], [1.0]])
+    modes = pbh_uncontrollable(A, B)
+    assert [m["eigenvalue"] for m in modes] == [[-0.5, 0.0]]
+    J = np.array([[0, 1, 0], [0, 0, 0], [0, 0, -1.0]])
+    Bj = np.array([[0.0], [0.0], [1.0]])
+    modes = pbh_uncontrollable(J, Bj)
+    assert len(modes) == 2 and all(abs(m["eigenvalue"][0]) < 1e-12 for m in modes)
+    for m in modes:
+        w = np.array([complex(re, im) for re, im in m["left_vector"]])
+        assert np.allclose(w @ Bj, 0) and np.allclose(w @ J, 0 * w)
+    # scaling an input does not change the rank (each column is normalized)
+    assert controllable_subspace_dim(np.zeros((2, 2)), np.diag([1.0, 1e-11])) == 2
 
 
 def test_controllable_subspace_of_a_known_system():

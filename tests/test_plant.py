@@ -84,8 +84,8 @@ def test_hinge_floor_is_the_joint_limit(start_deg):
     final = cube.pivot_joint.get_angle(pc)
     assert final == pytest.approx(math.copysign(math.pi / 4, start_deg), abs=1e-3)
     assert abs(cube.pivot_joint.get_angular_rate(pc)) < 1e-3
-    # The limit holds: never more than 0.02 rad (about 2 mm at the far corner) past it.
-    assert -lowest < math.pi / 4 + 0.02
+    # The limit holds: never more than 1e-4 rad past it (measured 2e-8).
+    assert -lowest < math.pi / 4 + 1e-4
 
 
 def test_weld_wheels_removes_wheel_dofs_and_keeps_mass():

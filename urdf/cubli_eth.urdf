@@ -90,12 +90,12 @@
     </inertial>
     <visual name="disc">
       <origin rpy="0 1.570796 0"/>
-      <geometry><cylinder radius="0.065" length="0.008"/></geometry>
+      <geometry><cylinder radius="0.055" length="0.008"/></geometry>
       <material name="wheel_1"><color rgba="0.85 0.2 0.2 1"/></material>
     </visual>
     <visual name="spoke">
-      <origin xyz="0.005 0 0.0325"/>
-      <geometry><box size="0.002 0.008 0.065"/></geometry>
+      <origin xyz="0.005 0 0.0275"/>
+      <geometry><box size="0.002 0.008 0.055"/></geometry>
       <material name="spoke"><color rgba="0.1 0.1 0.1 1"/></material>
     </visual>
   </link>
@@ -119,12 +119,12 @@
     </inertial>
     <visual name="disc">
       <origin rpy="1.570796 0 0"/>
-      <geometry><cylinder radius="0.065" length="0.008"/></geometry>
+      <geometry><cylinder radius="0.055" length="0.008"/></geometry>
       <material name="wheel_2"><color rgba="0.2 0.7 0.2 1"/></material>
     </visual>
     <visual name="spoke">
-      <origin xyz="0 0.005 0.0325"/>
-      <geometry><box size="0.008 0.002 0.065"/></geometry>
+      <origin xyz="0 0.005 0.0275"/>
+      <geometry><box size="0.008 0.002 0.055"/></geometry>
       <material name="spoke"><color rgba="0.1 0.1 0.1 1"/></material>
     </visual>
   </link>
@@ -148,12 +148,12 @@
     </inertial>
     <visual name="disc">
       <origin rpy="0 0 0"/>
-      <geometry><cylinder radius="0.065" length="0.008"/></geometry>
+      <geometry><cylinder radius="0.055" length="0.008"/></geometry>
       <material name="wheel_3"><color rgba="0.2 0.3 0.85 1"/></material>
     </visual>
     <visual name="spoke">
-      <origin xyz="0.0325 0 0.005"/>
-      <geometry><box size="0.065 0.008 0.002"/></geometry>
+      <origin xyz="0.0275 0 0.005"/>
+      <geometry><box size="0.055 0.008 0.002"/></geometry>
       <material name="spoke"><color rgba="0.1 0.1 0.1 1"/></material>
     </visual>
   </link>
