@@ -21,7 +21,9 @@ def cmd_list(args) -> int:
     from .plant import EQUILIBRIA
 
     robots = {rid: load_robot(rid).description for rid in ROBOT_IDS}
-    diagrams = Path(__file__).resolve().parent.parent / "diagrams"
+    from .scenario import diagrams_dir
+
+    diagrams = diagrams_dir()
     scenarios = sorted(p.name for p in diagrams.glob("*.yaml")) if diagrams.exists() else []
     if args.json:
         print(json.dumps({"robots": robots, "pivots": EQUILIBRIA, "scenarios": scenarios}))
@@ -66,6 +68,36 @@ def cmd_analyze(args) -> int:
         for m in out["uncontrollable_modes"]:
             print(f"    s = {m['eigenvalue'][0]:+.6f}{m['eigenvalue'][1]:+.6f}j  "
                   f"mostly {', '.join(m.get('dominant_states', []))}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    from .scenario import load_scenario
+    from .simulate import simulate
+
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario.duration = args.duration
+    meshcat = _start_meshcat(args) if args.meshcat else None
+    result = simulate(scenario, meshcat=meshcat, progress=not args.quiet)
+    summary = result.summary()
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out / f"{scenario.name}_logs.npz", time_s=result.times,
+                            tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
+                            torque_Nm=result.torque, plant_state=result.states)
+        (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
+        if meshcat is not None:
+            _write_recording(meshcat, out / f"{scenario.name}.html")
+        print(f"[simulate] logs written to {out}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for key, value in summary.items():
+            print(f"  {key:<26} {value}")
     return 0
 
 
@@ -137,6 +169,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_analyze)
 
+    s = sub.add_parser("simulate", help="run a scenario file (diagrams/*.yaml)")
+    s.add_argument("scenario", help="path to a scenario YAML file")
+    s.add_argument("--duration", type=float, default=None, help="override the duration [s]")
+    s.add_argument("--meshcat", action="store_true", help="show it in Meshcat")
+    s.add_argument("--host", default="localhost", help="Meshcat host (default localhost)")
+    s.add_argument("--port", type=int, default=None, help="Meshcat port")
+    s.add_argument("--out", default=None, help="folder for logs (npz), summary and recording")
+    s.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_simulate)
+
     s = sub.add_parser("demo", help="the main demonstration (for now: each robot dropped)")
     s.add_argument("--height", type=float, default=0.30, help="drop height [m]")
     s.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
@@ -159,7 +202,7 @@ def main(argv=None) -> int:
 
     try:
         return args.func(args)
-    except (RobotSpecError, PlantConfigError, AnalysisError, ValueError) as e:
+    except (RobotSpecError, PlantConfigError, AnalysisError, ValueError, RuntimeError) as e:
         print(f"cubli-drake {args.command}: error: {e}", file=sys.stderr)
         return 2
 

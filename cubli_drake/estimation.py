@@ -16,8 +16,9 @@ PI law on the cross-product error (Mahony et al. 2008).  They differ in how they
   X_hat = P^T (P P^T)^-1 (eq. 35), and "up" = first column of Q_hat (eq. 36): exact for
   any rotation about the fixed pivot, whatever the motion.  Fused with the mean gyro.
 
-Gyro bias: averaged over a start-up window while the cube is at rest (default 1 s), then
-tracked by the integral term.  The estimate is in ``gyro_bias`` (body frame).
+Gyro bias: averaged over a start-up window (default 1 s; the cube at rest or balancing),
+then tracked by the integral term.  The estimate is in ``gyro_bias`` (body frame).
+During the window the attitude is taken from each "up" sample directly.
 
 Bad input: a measurement with a NaN or infinity (or a zero "up") is not used: the
 estimate is held, ``valid`` is 0 for that sample, and ``invalid_count`` counts them.
@@ -163,12 +164,18 @@ class TiltFusion(LeafSystem):
             return
         x[self._OK] = 1.0
         n = int(x[self._N])
-        if n < self._window:  # at rest: average the gyro (its bias) and "up"
+        if n < self._window:
+            # Start-up: average the gyro (its bias, the robot being at rest or balancing),
+            # and take the attitude straight from the latest "up" (an average would lag
+            # a robot that already moves under control).
+            # The bias is applied only once the average is complete: a running average
+            # of a few samples would subtract the motion itself.
             x[self._SG] += omega
             x[self._SU] += up
             x[self._N] = n + 1
-            x[self._B] = x[self._SG] / (n + 1)
-            x[self._Q] = quat_from_up(x[self._SU])
+            if n + 1 == self._window:
+                x[self._B] = x[self._SG] / self._window
+            x[self._Q] = quat_from_up(up)
             discrete_state.set_value(self._x, x)
             return
         q = x[self._Q]

@@ -17,7 +17,6 @@ Usage::
     diagram = builder.Build()
 """
 
-from __future__ import annotations
 
 import dataclasses
 import xml.etree.ElementTree as ET

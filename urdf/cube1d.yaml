@@ -26,7 +26,7 @@ controller_period: 0.005      # s; T_d, section 5
 imus:
   # One MPU-6050 "on the cube robot's backside" (section 2.3): here on face x = 0, centred.
   - name: imu
-    xyz: [0.005, 0.077782, 0.077782]
+    xyz: [0.005, 0.012, 0.012]
     rpy: [0.0, 0.0, 0.0]
     rate: 200.0               # Hz; section 3.4 sampling frequency
 encoder:

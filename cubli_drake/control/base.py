@@ -7,6 +7,8 @@ A controller is a LeafSystem updated periodically at its period (5 ms by default
 ``wheel_angle`` (n) and ``wheel_speed`` (n, relative to the body), computes wheel torques
 [N m], clips them to +-``torque_limit`` and holds them on ``torque`` until the next tick.
 
+``start``: the output is zero until then (an estimator's start-up window).
+
 Fall detector: once the tilt from the controller's reference exceeds ``fall_limit``
 (39 deg, paper 000 section 4.2) the output is zero for good (``fallen`` = 1).
 """
@@ -33,9 +35,11 @@ class DiscreteController(LeafSystem):
     """Base class: subclasses implement ``control(context) -> torque`` and ``tilt(context)``."""
 
     def __init__(self, num_wheels: int, period: float = DEFAULT_PERIOD,
-                 torque_limit: float = math.inf, fall_limit: float = FALL_LIMIT):
+                 torque_limit: float = math.inf, fall_limit: float = FALL_LIMIT,
+                 start: float = 0.0):
         super().__init__()
         self._n = num_wheels
+        self._start = check_positive("start", start, allow_zero=True)
         self._period = check_positive("period", period)
         self._limit = check_positive("torque_limit", torque_limit)
         self._fall_limit = check_positive("fall_limit", fall_limit)
@@ -75,6 +79,8 @@ class DiscreteController(LeafSystem):
 
     # ---- the tick
     def _tick(self, context, discrete_state):
+        if context.get_time() < self._start - 1e-12:
+            return  # not started: output stays zero, internal state untouched
         fallen = context.get_discrete_state(self._fallen).value()[0] > 0.5
         if not fallen and abs(self.tilt(context)) > self._fall_limit:
             fallen = True

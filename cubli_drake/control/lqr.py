@@ -172,10 +172,10 @@ class LqrController(DiscreteController):
     """
 
     def __init__(self, design: LqrDesign, period: float = DEFAULT_PERIOD,
-                 torque_limit: Optional[float] = None, fall_limit: float = FALL_LIMIT):
+                 torque_limit: Optional[float] = None, fall_limit: float = FALL_LIMIT, start: float = 0.0):
         spec = load_robot(design.robot)
         limit = torque_limit if torque_limit is not None else (spec.motor.torque_limit or math.inf)
-        super().__init__(spec.num_wheels, period, limit, fall_limit)
+        super().__init__(spec.num_wheels, period, limit, fall_limit, start)
         self._d = design
         names = design.state_names
         self._wheel_q = [names.index(f"{j}_q") for j in spec.wheel_joints]

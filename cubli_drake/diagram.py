@@ -1,0 +1,200 @@
+"""Scenario -> Drake Diagram, every block named.
+
+plant -> sensors -> (filters) -> estimator -> controller -> motor -> plant, with the
+plant's true state on the same ports as an estimator's when ``estimator: true``.
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from .control.base import DiscreteController
+from .control.lqr import LqrController, design_lqr
+from .control.pid import ParallelPid
+from .estimation import WheelSpeedObserver
+from .estimator_wiring import add_estimators
+from .plant import CubePlant, add_cube_plant
+from .robots import load_robot
+from .scenario import Scenario
+from .sensors import ImuConfig, add_wheel_encoders
+from .true_state import TrueState
+
+STATE_PORTS = ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed")
+
+
+class DisturbanceTorque(LeafSystem):
+    """Body torques [N m, world frame] in time windows, as plant generalized forces.
+
+    Hinge: the component along the axle (world x); ball: the joint's velocities are the
+    world angular velocity, so the torque is its generalized force; free: the floating
+    body's first three velocities are the world angular velocity, likewise.
+    """
+
+    def __init__(self, cube: CubePlant, windows):
+        super().__init__()
+        self._nv = cube.plant.num_velocities()
+        pivot = cube.config.pivot
+        if pivot == "hinge":
+            self._rows = [cube.pivot_joint.velocity_start()]
+            self._axes = np.array([[1.0, 0.0, 0.0]])
+        elif pivot == "ball":
+            s = cube.pivot_joint.velocity_start()
+            self._rows, self._axes = [s, s + 1, s + 2], np.eye(3)
+        else:
+            s = cube.body.floating_velocities_start_in_v()
+            self._rows, self._axes = [s, s + 1, s + 2], np.eye(3)
+        self._windows = [(d.start, d.start + d.duration, np.asarray(d.torque, float)) for d in windows]
+        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
+
+    def _calc(self, context, out):
+        t = context.get_time()
+        tau = np.zeros(3)
+        for t0, t1, torque in self._windows:
+            if t0 <= t < t1:
+                tau += torque
+        f = np.zeros(self._nv)
+        f[self._rows] = self._axes @ tau
+        out.SetFromVector(f)
+
+
+@dataclass
+class ScenarioDiagram:
+    diagram: object
+    cube: CubePlant
+    scenario: Scenario
+    controller: Optional[DiscreteController]
+    estimator: Optional[LeafSystem]  # None when the controller sees the true state
+    state_source: LeafSystem  # the system whose ports STATE_PORTS feed the controller
+    loggers: Dict[str, object] = field(default_factory=dict)  # VectorLogSinks by name
+
+
+def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
+    c = s.controller
+    spec = cube.robot
+    limit = c.torque_limit or None
+    fall = math.radians(c.fall_limit_deg)
+    if c.type == "none":
+        return None
+    if c.type == "pid":
+        if cube.config.pivot == "ball":
+            raise ValueError("controller.type pid balances on an edge: use the hinge or free pivot")
+        R_BM = cube.X_BM.rotation().matrix() if cube.X_BM is not None else _edge_R_BM(spec)
+        return ParallelPid(spec, R_BM, c.pid, c.period, limit, fall, start=c.start)
+    if c.type == "lqr":
+        pivot, eq = ("ball", "corner") if s.initial.equilibrium == "corner" else ("hinge", "upright")
+        design = design_lqr(spec, pivot, eq, period=0.0 if c.lqr_continuous else c.period,
+                            weights=c.lqr_weights, integrator=c.lqr_integrator)
+        return LqrController(design, c.period, limit, fall, start=c.start)
+    if c.type in ("feedback_linearization", "euler_pd"):
+        from .control import feedback_linearization, euler_pd  # noqa: F401  (issue #4 helpers)
+
+        cls = (feedback_linearization.FeedbackLinearization if c.type == "feedback_linearization"
+               else euler_pd.EulerPd)
+        kwargs = dict(period=c.period, zeta=c.zeta, alpha=c.alpha)
+        if c.omega_n > 0:
+            kwargs["omega_n"] = c.omega_n
+        return cls(cube, **kwargs)
+    raise ValueError(f"controller.type: {c.type!r}")
+
+
+def _edge_R_BM(spec) -> np.ndarray:
+    from .plant import PlantConfig, build_cube_diagram
+
+    _, hinge = build_cube_diagram(spec, PlantConfig(pivot="hinge"))
+    return hinge.X_BM.rotation().matrix()
+
+
+def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
+    spec = load_robot(s.robot)
+    b = DiagramBuilder()
+    cube = add_cube_plant(b, spec, s.plant)
+    plant = cube.plant
+    controller = _controller(s, cube)
+    ports: Dict[str, object] = {"plant_state": plant.get_state_output_port()}
+
+    truth = b.AddSystem(TrueState(cube))
+    truth.set_name("true_state")
+    b.Connect(plant.get_state_output_port(), truth.get_input_port())
+    estimator = None
+    sources: Dict[str, object] = {p: truth.GetOutputPort(p) for p in STATE_PORTS}
+    if s.estimator != "true_state":
+        imu = None if s.sensors.noise else ImuConfig.ideal()
+        handles = add_estimators(b, cube, [s.estimator], imu_config=imu,
+                                 bias_window=s.sensors.bias_window)
+        estimator = handles.estimators[s.estimator]
+        sources["quaternion"] = estimator.GetOutputPort("quaternion")
+        sources["angular_velocity"] = estimator.GetOutputPort("angular_velocity")
+        ports["estimated_quaternion"] = estimator.GetOutputPort("quaternion")
+        enc = add_wheel_encoders(b, cube)
+        sources["wheel_angle"] = enc.angle
+        sources["wheel_speed"] = enc.speed
+        coarse = spec.encoder.velocity == "difference" and spec.encoder.counts_per_rev < 512
+        if coarse and controller is not None:
+            # Hall sensors alone give speed steps of 2 pi / (48 T): paper 003's observer.
+            f = spec.wheel_friction
+            axial = float(np.min(_wheel_axial(spec)))
+            obs = b.AddSystem(WheelSpeedObserver(spec.num_wheels, axial, controller.period,
+                                                 viscous=f.viscous))
+            obs.set_name("wheel_speed_observer")
+            b.Connect(enc.angle, obs.GetInputPort("angle"))
+            b.Connect(controller.GetOutputPort("torque"), obs.GetInputPort("torque"))
+            sources["wheel_angle"] = obs.GetOutputPort("angle")
+            sources["wheel_speed"] = obs.GetOutputPort("speed")
+
+    if controller is not None:
+        controller.set_name(f"controller_{s.controller.type}")
+        b.AddSystem(controller)
+        for p in STATE_PORTS:
+            b.Connect(sources[p], controller.GetInputPort(p))
+        command = controller.GetOutputPort("torque")
+        ports["command"] = command
+        ports["fallen"] = controller.GetOutputPort("fallen")
+    else:
+        from pydrake.systems.primitives import ConstantVectorSource
+
+        zero = b.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuators())))
+        zero.set_name("motors_off")
+        command = zero.get_output_port()
+    motor = _add_motor(b, cube) if (s.motor and controller is not None) else None
+    if motor is not None:  # the motor model drives the plant's actuation itself
+        b.Connect(command, motor.command)
+        ports["torque"] = motor.torque
+    else:
+        b.Connect(command, plant.get_actuation_input_port())
+        ports["torque"] = command
+
+    if s.disturbances:
+        dist = b.AddSystem(DisturbanceTorque(cube, s.disturbances))
+        dist.set_name("disturbance")
+        b.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
+
+    loggers = {}
+    for key, port in ports.items():
+        loggers[key] = LogVectorOutput(port, b, s.log_period)
+        loggers[key].set_name(f"log_{key}")
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        MeshcatVisualizer.AddToBuilder(b, cube.scene_graph, meshcat)
+    diagram = b.Build()
+    diagram.set_name(s.name or "scenario")
+    return ScenarioDiagram(diagram, cube, s, controller, estimator, truth, loggers)
+
+
+def _wheel_axial(spec):
+    from .plant import mass_properties
+
+    return mass_properties(spec).wheel_axial
+
+
+def _add_motor(builder, cube):
+    """The robot's motor/driver model (cubli_drake.control.motor), if it is available."""
+    try:
+        from .control.motor import make_motor
+    except ImportError:
+        return None
+    return make_motor(builder, cube)

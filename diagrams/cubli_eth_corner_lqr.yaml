@@ -1,0 +1,21 @@
+# Paper 001 section VI: cubli_eth balancing on its corner (ball pivot) with the LQR
+# designed on the controllable subsystem (yaw and the vertical angular momentum removed),
+# tilt from the six accelerometers (section V), released 5 deg off the corner.
+description: "cubli_eth on its corner, LQR with the six-accelerometer tilt estimate"
+robot: cubli_eth
+plant:
+  pivot: ball
+  time_step: 0.001
+estimator: multi_accelerometer
+sensors:
+  noise: true
+  seed: 0
+controller:
+  type: lqr
+  period: 0.005
+  start: 0.01
+initial:
+  equilibrium: corner
+  tilt_deg: 5.0
+motor: false
+duration: 8.0

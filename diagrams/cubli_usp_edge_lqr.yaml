@@ -1,0 +1,16 @@
+# Edge balancing with LQR (paper 001 section VI's design on the edge): cubli_usp on the hinge,
+# discrete LQR at 5 ms from Drake's linearization, true state, released 5 deg off upright.
+description: "cubli_usp on its edge (hinge), discrete LQR, released at 5 deg"
+robot: cubli_usp
+plant:
+  pivot: hinge
+  time_step: 0.001
+estimator: true_state
+controller:
+  type: lqr
+  period: 0.005
+initial:
+  equilibrium: upright
+  tilt_deg: 5.0
+motor: false
+duration: 6.0
