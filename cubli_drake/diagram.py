@@ -14,6 +14,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from .control.base import DiscreteController
 from .control.lqr import LqrController, design_lqr
+from .control.motor import make_motor
 from .control.pid import ParallelPid
 from .estimation import WheelSpeedObserver
 from .estimator_wiring import add_estimators
@@ -58,6 +59,39 @@ class DisturbanceTorque(LeafSystem):
                 tau += torque
         f = np.zeros(self._nv)
         f[self._rows] = self._axes @ tau
+        out.SetFromVector(f)
+
+
+class HoldPose(LeafSystem):
+    """A hand holding the pivot joint at its initial angles until ``until`` seconds.
+
+    A stiff PD (natural frequency 50 rad/s, damping ratio 1 for a 0.02 kg m^2 body) on
+    the pivot's generalized coordinates, latched to the pose at the first evaluation.
+    """
+
+    def __init__(self, cube: CubePlant, until: float, stiffness: float = 50.0, damping: float = 2.0):
+        super().__init__()
+        plant = cube.plant
+        self._nq, self._nv = plant.num_positions(), plant.num_velocities()
+        j = cube.pivot_joint
+        self._q = list(range(j.position_start(), j.position_start() + j.num_positions()))
+        self._v = list(range(j.velocity_start(), j.velocity_start() + j.num_velocities()))
+        self._until = until
+        self._kp, self._kd = stiffness, damping
+        self._state = self.DeclareVectorInputPort("plant_state", self._nq + self._nv)
+        self._q0 = self.DeclareDiscreteState(len(self._q))
+        self.DeclareInitializationDiscreteUpdateEvent(self._latch)
+        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
+
+    def _latch(self, context, discrete_state):
+        discrete_state.set_value(self._q0, self._state.Eval(context)[self._q])
+
+    def _calc(self, context, out):
+        f = np.zeros(self._nv)
+        if context.get_time() < self._until:
+            x = self._state.Eval(context)
+            q0 = context.get_discrete_state(self._q0).value()
+            f[self._v] = -self._kp * (x[self._q] - q0) - self._kd * x[self._nq:][self._v]
         out.SetFromVector(f)
 
 
@@ -167,10 +201,26 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
         b.Connect(command, plant.get_actuation_input_port())
         ports["torque"] = command
 
+    forces = []
     if s.disturbances:
         dist = b.AddSystem(DisturbanceTorque(cube, s.disturbances))
         dist.set_name("disturbance")
-        b.Connect(dist.get_output_port(), plant.get_applied_generalized_force_input_port())
+        forces.append(dist.get_output_port())
+    if s.initial.hold_until > 0:
+        hold = b.AddSystem(HoldPose(cube, s.initial.hold_until))
+        hold.set_name("hand_hold")
+        b.Connect(plant.get_state_output_port(), hold.get_input_port())
+        forces.append(hold.get_output_port())
+    if len(forces) == 1:
+        b.Connect(forces[0], plant.get_applied_generalized_force_input_port())
+    elif forces:
+        from pydrake.systems.primitives import Adder
+
+        add = b.AddSystem(Adder(len(forces), plant.num_velocities()))
+        add.set_name("applied_forces")
+        for i, f in enumerate(forces):
+            b.Connect(f, add.get_input_port(i))
+        b.Connect(add.get_output_port(), plant.get_applied_generalized_force_input_port())
 
     loggers = {}
     for key, port in ports.items():
@@ -192,9 +242,5 @@ def _wheel_axial(spec):
 
 
 def _add_motor(builder, cube):
-    """The robot's motor/driver model (cubli_drake.control.motor), if it is available."""
-    try:
-        from .control.motor import make_motor
-    except ImportError:
-        return None
+    """The robot's motor and driver model; it drives the plant's actuation itself."""
     return make_motor(builder, cube)

@@ -18,7 +18,7 @@ PI law on the cross-product error (Mahony et al. 2008).  They differ in how they
 
 Gyro bias: averaged over a start-up window (default 1 s; the cube at rest or balancing),
 then tracked by the integral term.  The estimate is in ``gyro_bias`` (body frame).
-During the window the attitude is taken from each "up" sample directly.
+The attitude starts from the first "up" sample and is filtered throughout.
 
 Bad input: a measurement with a NaN or infinity (or a zero "up") is not used: the
 estimate is held, ``valid`` is 0 for that sample, and ``invalid_count`` counts them.
@@ -92,7 +92,8 @@ class TiltFusion(LeafSystem):
     """Gyro integration with a PI pull toward a measured "up"; subclasses measure "up".
 
     Discrete state: quaternion (4), integral of the error (3), start-up bias (3),
-    start-up sums (gyro 3, up 3, count 1), invalid count (1), last sample valid (1).
+    start-up gyro sum (3), spare (3), sample count (1), invalid count (1), last sample
+    valid (1).
     Output ports: ``quaternion``, ``angular_velocity`` (body, bias removed),
     ``gyro_bias`` (body), ``euler`` (paper 000 eq. 8), ``valid``, ``invalid_count``.
     """
@@ -121,6 +122,18 @@ class TiltFusion(LeafSystem):
         self.DeclareVectorOutputPort("euler", 3, lambda c, o: o.SetFromVector(euler_eq8(self._q(c))), prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("valid", 1, lambda c, o: o.SetFromVector([self._state(c)[self._OK]]), prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("invalid_count", 1, lambda c, o: o.SetFromVector([self._state(c)[self._BAD]]), prerequisites_of_calc=xd)
+
+    def _startup(self, x: np.ndarray, n: int, omega: np.ndarray) -> None:
+        """Start-up bias estimate: the mean gyro over the window, applied at its end.
+
+        It assumes the robot still (held, or lying) or balancing with little net motion;
+        a scenario that releases a tilted robot holds it first (``initial.hold_until``),
+        as paper 001's Cubli "must be started while holding the Cubli near the
+        equilibrium position" (Fig. 1 caption).
+        """
+        x[self._SG] += omega
+        if n + 1 == self._window:
+            x[self._B] = x[self._SG] / self._window
 
     # Subclasses: return (up_B, omega_B), both raw (omega still carries the bias).
     def measure(self, context):
@@ -165,19 +178,12 @@ class TiltFusion(LeafSystem):
         x[self._OK] = 1.0
         n = int(x[self._N])
         if n < self._window:
-            # Start-up: average the gyro (its bias, the robot being at rest or balancing),
-            # and take the attitude straight from the latest "up" (an average would lag
-            # a robot that already moves under control).
-            # The bias is applied only once the average is complete: a running average
-            # of a few samples would subtract the motion itself.
-            x[self._SG] += omega
-            x[self._SU] += up
+            self._startup(x, n, omega)
             x[self._N] = n + 1
-            if n + 1 == self._window:
-                x[self._B] = x[self._SG] / self._window
-            x[self._Q] = quat_from_up(up)
-            discrete_state.set_value(self._x, x)
-            return
+            if n == 0:
+                x[self._Q] = quat_from_up(up)
+                discrete_state.set_value(self._x, x)
+                return
         q = x[self._Q]
         v = quat_to_rotation(q).T @ E_Z  # estimated up, body frame
         e = np.cross(up / np.linalg.norm(up), v)

@@ -31,6 +31,9 @@ class InitialState:
     tilt_deg: float = 0.0  # a rotation about the world x axis away from the equilibrium
     angular_velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s, world
     wheel_speed: List[float] = field(default_factory=list)  # rad/s; empty = zero
+    # A hand holds the robot at its initial pose until then [s] (hinge and ball pivots),
+    # e.g. while the estimators average the gyro bias; 0 = released at once.
+    hold_until: float = 0.0
 
 
 @dataclass
@@ -107,6 +110,10 @@ class Scenario:
             value = getattr(obj, attr)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ScenarioError(f"{where}: {key}: {value!r} must be a positive number of seconds")
+        if self.initial.hold_until < 0 or (self.initial.hold_until > 0 and self.plant.pivot == "free"):
+            raise ScenarioError(
+                f"{where}: initial.hold_until: {self.initial.hold_until!r} must be >= 0 and "
+                "needs the hinge or ball pivot")
         if len(self.initial.angular_velocity) != 3:
             raise ScenarioError(f"{where}: initial.angular_velocity needs 3 numbers")
         for i, d in enumerate(self.disturbances):

@@ -23,5 +23,4 @@ disturbances:
   - start: 3.0
     duration: 0.01
     torque: [3.9, 0.0, 0.0]
-motor: false
 duration: 20.0

@@ -1,6 +1,9 @@
 # Paper 001 section VI: cubli_eth balancing on its corner (ball pivot) with the LQR
 # designed on the controllable subsystem (yaw and the vertical angular momentum removed),
-# tilt from the six accelerometers (section V), released 5 deg off the corner.
+# tilt from the six accelerometers (section V).  Held 5 deg off the corner for the 1 s
+# start-up (the estimators average the gyro bias; paper 001 Fig. 1: "the Cubli
+# (controller) must be started while holding the Cubli near the equilibrium position"),
+# then released.
 description: "cubli_eth on its corner, LQR with the six-accelerometer tilt estimate"
 robot: cubli_eth
 plant:
@@ -13,9 +16,9 @@ sensors:
 controller:
   type: lqr
   period: 0.005
-  start: 0.01
+  start: 1.0
 initial:
   equilibrium: corner
   tilt_deg: 5.0
-motor: false
+  hold_until: 1.0
 duration: 8.0

@@ -12,5 +12,4 @@ controller:
 initial:
   equilibrium: upright
   tilt_deg: 5.0
-motor: false
 duration: 6.0
