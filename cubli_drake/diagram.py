@@ -15,6 +15,8 @@ from pydrake.systems.primitives import LogVectorOutput
 from .control.base import DiscreteController
 from .control.lqr import LqrController, design_lqr
 from .control.motor import make_motor
+from .control.euler_pd import EulerPd
+from .control.feedback_linearization import FeedbackLinearization, SinusoidalYaw
 from .control.pid import ParallelPid
 from .estimation import WheelSpeedObserver
 from .estimator_wiring import add_estimators
@@ -28,16 +30,20 @@ STATE_PORTS = ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed")
 
 
 class DisturbanceTorque(LeafSystem):
-    """Body torques [N m, world frame] in time windows, as plant generalized forces.
+    """Torques in time windows, as plant generalized forces.
 
-    Hinge: the component along the axle (world x); ball: the joint's velocities are the
-    world angular velocity, so the torque is its generalized force; free: the floating
-    body's first three velocities are the world angular velocity, likewise.
+    ``applied_to: body``: a torque on the body [N m, world frame].  Hinge: the component along the
+    axle (world x); ball: the joint's velocities are the world angular velocity, so the
+    torque is its generalized force; free: the floating body's first three velocities
+    are the world angular velocity, likewise.
+    ``applied_to: motors``: extra torque on each wheel joint (the wheel gets +tau, the body -tau),
+    as paper 003 Exp. 3 applies its disturbance "on the x and y motors".
     """
 
     def __init__(self, cube: CubePlant, windows):
         super().__init__()
         self._nv = cube.plant.num_velocities()
+        self._wheel_v = [j.velocity_start() for j in cube.wheel_joints]
         pivot = cube.config.pivot
         if pivot == "hinge":
             self._rows = [cube.pivot_joint.velocity_start()]
@@ -48,17 +54,20 @@ class DisturbanceTorque(LeafSystem):
         else:
             s = cube.body.floating_velocities_start_in_v()
             self._rows, self._axes = [s, s + 1, s + 2], np.eye(3)
-        self._windows = [(d.start, d.start + d.duration, np.asarray(d.torque, float)) for d in windows]
+        self._windows = [(d.start, d.start + d.duration, np.asarray(d.torque, float), d.applied_to)
+                         for d in windows]
         self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
 
     def _calc(self, context, out):
         t = context.get_time()
-        tau = np.zeros(3)
-        for t0, t1, torque in self._windows:
-            if t0 <= t < t1:
-                tau += torque
         f = np.zeros(self._nv)
-        f[self._rows] = self._axes @ tau
+        for t0, t1, torque, on in self._windows:
+            if t0 <= t < t1:
+                if on == "motors":
+                    for v, tau in zip(self._wheel_v, torque):
+                        f[v] += tau
+                else:
+                    f[self._rows] += self._axes @ torque
         out.SetFromVector(f)
 
 
@@ -124,14 +133,11 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
                             weights=c.lqr_weights, integrator=c.lqr_integrator)
         return LqrController(design, c.period, limit, fall, start=c.start)
     if c.type in ("feedback_linearization", "euler_pd"):
-        from .control import feedback_linearization, euler_pd  # noqa: F401  (issue #4 helpers)
-
-        cls = (feedback_linearization.FeedbackLinearization if c.type == "feedback_linearization"
-               else euler_pd.EulerPd)
-        kwargs = dict(period=c.period, zeta=c.zeta, alpha=c.alpha)
-        if c.omega_n > 0:
-            kwargs["omega_n"] = c.omega_n
-        return cls(cube, **kwargs)
+        cls = FeedbackLinearization if c.type == "feedback_linearization" else EulerPd
+        yaw = (SinusoidalYaw(amplitude=math.radians(c.yaw_amplitude_deg), frequency=c.yaw_frequency_hz)
+               if c.yaw_amplitude_deg != 0 else None)
+        return cls(spec, zeta=c.zeta, omega_n=c.omega_n or None, alpha=c.alpha, period=c.period,
+                   torque_limit=limit, fall_limit=fall, yaw_reference=yaw)
     raise ValueError(f"controller.type: {c.type!r}")
 
 

@@ -63,11 +63,13 @@ class ControllerConfig:
 
 @dataclass
 class Disturbance:
-    """A torque on the body [N m, world frame] from ``start`` for ``duration`` seconds."""
+    """A torque from ``start`` for ``duration`` seconds: on the body [N m, world frame]
+    (``applied_to: body``) or added on each wheel's motor [N m] (``applied_to: motors``)."""
 
     start: float = 1.0
     duration: float = 0.01
     torque: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    applied_to: str = "body"
 
 
 @dataclass
@@ -117,6 +119,8 @@ class Scenario:
         if len(self.initial.angular_velocity) != 3:
             raise ScenarioError(f"{where}: initial.angular_velocity needs 3 numbers")
         for i, d in enumerate(self.disturbances):
+            if d.applied_to not in ("body", "motors"):
+                bad(f"disturbances[{i}].applied_to", d.applied_to, ("body", "motors"))
             if len(d.torque) != 3 or d.duration <= 0 or d.start < 0:
                 raise ScenarioError(
                     f"{where}: disturbances[{i}]: needs start >= 0, duration > 0 and 3 torques, "

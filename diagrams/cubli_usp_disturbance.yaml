@@ -1,0 +1,20 @@
+# Paper 003 Exp. 3: 0.2 N m for 0.2 s on the x and y motors while balancing on the
+# corner with the feedback linearization.  Switch controller.type to euler_pd for the
+# linear baseline of Fig. 27.
+description: "cubli_usp on its corner, 0.2 N m for 0.2 s on the x and y motors (Exp. 3)"
+robot: cubli_usp
+plant:
+  pivot: ball
+  time_step: 0.001
+estimator: true_state
+controller:
+  type: feedback_linearization
+  period: 0.005
+initial:
+  equilibrium: corner
+disturbances:
+  - start: 1.0
+    duration: 0.2
+    torque: [0.2, 0.2, 0.0]
+    applied_to: motors
+duration: 6.0
