@@ -101,45 +101,81 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    from .drop import print_drop_table, simulate_drop
-    from .robots import ROBOT_IDS
+def cmd_sweep(args) -> int:
+    from .sweep import RPM, jump_threshold
 
-    meshcat = _start_meshcat(args) if args.meshcat else None
-    results = []
-    for rid in ROBOT_IDS:
-        print(f"[demo] dropping {rid} from {args.height} m ...", file=sys.stderr, flush=True)
-        results.append(
-            simulate_drop(rid, height=args.height, seed=args.seed, duration=args.duration,
-                          meshcat=meshcat)
-        )
-        if meshcat is not None and args.out:
-            _write_recording(meshcat, Path(args.out) / f"drop_{rid}.html")
-            meshcat.Delete()
+    result = jump_threshold(args.robot, args.brake, processes=args.processes,
+                            progress=not args.json or args.progress, scheduler=args.scheduler)
+    out = result.summary()
     if args.json:
-        print(json.dumps({"drops": [r.summary() for r in results]}))
-    else:
-        print("Each robot dropped with its motors off onto the floor (free pivot, 1 ms SAP):")
-        print_drop_table(results)
+        print(json.dumps(out))
+        return 0
+    print(f"jump threshold of {out['robot']} with the {out['brake']} brake: "
+          f"{out['threshold_rpm']:.1f} rpm (eq. 23 from the plant: {out['eq23_threshold_rpm']:.1f} rpm, "
+          f"{100 * out['relative_difference']:+.2f} %)")
+    print(f"  {'wheel speed rpm':>16} {'highest tilt deg':>17}  upright?")
+    for r in out["runs"]:
+        print(f"  {r['speed_rpm']:>16.1f} {r['max_tilt_deg']:>17.2f}  {'yes' if r['reached_upright'] else 'no'}")
     return 0
 
 
-def _start_meshcat(args):
-    from pydrake.geometry import Meshcat, MeshcatParams
+def cmd_demo(args) -> int:
+    """The main job: cube1d jumps up from lying and balances (paper 000), headless-safe."""
+    from .scenario import diagrams_dir, load_scenario
+    from .simulate import simulate
+    from .viz import export_diagram_graphviz, plot_response
 
-    params = MeshcatParams()
-    params.host = args.host  # Drake's default binds every interface; we do not
-    if args.port:
-        params.port = args.port
-    meshcat = Meshcat(params)
+    scenario = load_scenario(args.scenario or diagrams_dir() / "cube1d_jump_balance.yaml")
+    if args.duration is not None:
+        scenario.duration = args.duration
+    out = Path(args.out)
+    meshcat = None if args.no_meshcat else _start_meshcat(args)
+    result = simulate(scenario, meshcat=meshcat, progress=not args.json)
+    summary = result.summary()
+    files = {"figure": str(plot_response(result, out / f"{scenario.name}.png",
+                                         title=scenario.description))}
+    if meshcat is not None:
+        files["recording"] = str(_write_recording(meshcat, out / f"{scenario.name}.html"))
+    from .diagram import build_scenario_diagram
+
+    files["diagram"] = str(export_diagram_graphviz(build_scenario_diagram(scenario).diagram,
+                                                   out / f"{scenario.name}_diagram.dot"))
+    summary["files"] = files
+    (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"\n{scenario.description}")
+    print(f"  {'mode':<10} {'from t [s]':>10}")
+    for m in summary.get("modes", []):
+        print(f"  {m['mode']:<10} {m['t_s']:>10.3f}")
+    rows = [("jumped", summary.get("jumped")), ("balanced", summary["balanced"]),
+            ("final tilt [deg]", f"{summary['final_tilt_deg']:.3f}"),
+            ("balanced from [s]", summary["time_to_balance_s"]),
+            ("max wheel speed [rpm]", f"{summary['max_wheel_speed_rpm']:.0f}"),
+            ("AHRS tilt error [deg RMS]", f"{summary.get('estimator_rms_error_deg', float('nan')):.3f}"),
+            ("realtime factor", f"{summary['realtime_factor']:.1f}")]
+    for name, value in rows:
+        print(f"  {name:<26} {value}")
+    for name, path in files.items():
+        print(f"  {name:<26} {path}")
+    return 0 if summary["balanced"] else 1
+
+
+def _start_meshcat(args):
+    from .viz import start_meshcat
+
+    meshcat = start_meshcat(args.host, args.port)  # localhost unless --host says otherwise
     print(f"[meshcat] {meshcat.web_url()}", file=sys.stderr, flush=True)
     return meshcat
 
 
-def _write_recording(meshcat, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(meshcat.StaticHtml())
+def _write_recording(meshcat, path: Path) -> Path:
+    from .viz import write_recording
+
+    write_recording(meshcat, path)
     print(f"[meshcat] recording written to {path}", file=sys.stderr, flush=True)
+    return path
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -180,14 +216,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_simulate)
 
-    s = sub.add_parser("demo", help="the main demonstration (for now: each robot dropped)")
-    s.add_argument("--height", type=float, default=0.30, help="drop height [m]")
-    s.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
-    s.add_argument("--seed", type=int, default=0, help="seed of the random orientation")
-    s.add_argument("--meshcat", action="store_true", help="show it in Meshcat")
+    s = sub.add_parser("sweep", help="parameter sweeps (jump-threshold)")
+    s.add_argument("what", choices=["jump-threshold"])
+    s.add_argument("--robot", default="cube1d", type=_robot_arg)
+    s.add_argument("--brake", default="ideal", choices=["ideal", "modelled"])
+    s.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+    s.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address")
+    s.add_argument("--progress", action="store_true", help="progress on stderr with --json")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("demo", help="the main job: cube1d jumps up and balances")
+    s.add_argument("scenario", nargs="?", default=None, help="another scenario file")
+    s.add_argument("--duration", type=float, default=None, help="override the duration [s]")
+    s.add_argument("--no-meshcat", action="store_true", help="skip Meshcat and the recording")
     s.add_argument("--host", default="localhost", help="Meshcat host (default localhost)")
     s.add_argument("--port", type=int, default=None, help="Meshcat port")
-    s.add_argument("--out", default=None, help="folder for Meshcat HTML recordings")
+    s.add_argument("--out", default="out/demo", help="folder for the recording and figures")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_demo)
     return p

@@ -19,6 +19,7 @@ from .control.euler_pd import EulerPd
 from .control.feedback_linearization import FeedbackLinearization, SinusoidalYaw
 from .control.pid import ParallelPid
 from .estimation import WheelSpeedObserver
+from .events import BrakeActuator, JumpSupervisor
 from .estimator_wiring import add_estimators
 from .plant import CubePlant, add_cube_plant
 from .robots import load_robot
@@ -112,11 +113,14 @@ class ScenarioDiagram:
     controller: Optional[DiscreteController]
     estimator: Optional[LeafSystem]  # None when the controller sees the true state
     state_source: LeafSystem  # the system whose ports STATE_PORTS feed the controller
+    brake: Optional[BrakeActuator] = None
+    supervisor: Optional[JumpSupervisor] = None
     loggers: Dict[str, object] = field(default_factory=dict)  # VectorLogSinks by name
 
 
 def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
     c = s.controller
+    gated = s.jump.enabled
     spec = cube.robot
     limit = c.torque_limit or None
     fall = math.radians(c.fall_limit_deg)
@@ -126,12 +130,13 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
         if cube.config.pivot == "ball":
             raise ValueError("controller.type pid balances on an edge: use the hinge or free pivot")
         R_BM = cube.X_BM.rotation().matrix() if cube.X_BM is not None else _edge_R_BM(spec)
-        return ParallelPid(spec, R_BM, c.pid, c.period, limit, fall, start=c.start)
+        wheel = spec.wheel_joints.index(spec.brakes[0].wheel_joint) if (gated and spec.brakes) else 0
+        return ParallelPid(spec, R_BM, c.pid, c.period, limit, fall, wheel=wheel, start=c.start, gated=gated)
     if c.type == "lqr":
         pivot, eq = ("ball", "corner") if s.initial.equilibrium == "corner" else ("hinge", "upright")
         design = design_lqr(spec, pivot, eq, period=0.0 if c.lqr_continuous else c.period,
                             weights=c.lqr_weights, integrator=c.lqr_integrator)
-        return LqrController(design, c.period, limit, fall, start=c.start)
+        return LqrController(design, c.period, limit, fall, start=c.start, gated=gated)
     if c.type in ("feedback_linearization", "euler_pd"):
         cls = FeedbackLinearization if c.type == "feedback_linearization" else EulerPd
         yaw = (SinusoidalYaw(amplitude=math.radians(c.yaw_amplitude_deg), frequency=c.yaw_frequency_hz)
@@ -185,14 +190,17 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
             sources["wheel_angle"] = obs.GetOutputPort("angle")
             sources["wheel_speed"] = obs.GetOutputPort("speed")
 
+    brake = supervisor = None
     if controller is not None:
         controller.set_name(f"controller_{s.controller.type}")
         b.AddSystem(controller)
         for p in STATE_PORTS:
             b.Connect(sources[p], controller.GetInputPort(p))
         command = controller.GetOutputPort("torque")
-        ports["command"] = command
         ports["fallen"] = controller.GetOutputPort("fallen")
+        if s.jump.enabled:
+            supervisor, brake, command = _add_jump(b, s, cube, controller, sources, ports)
+        ports["command"] = command
     else:
         from pydrake.systems.primitives import ConstantVectorSource
 
@@ -208,6 +216,8 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
         ports["torque"] = command
 
     forces = []
+    if brake is not None:
+        forces.append(brake.GetOutputPort("generalized_force"))
     if s.disturbances:
         dist = b.AddSystem(DisturbanceTorque(cube, s.disturbances))
         dist.set_name("disturbance")
@@ -238,7 +248,39 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
         MeshcatVisualizer.AddToBuilder(b, cube.scene_graph, meshcat)
     diagram = b.Build()
     diagram.set_name(s.name or "scenario")
-    return ScenarioDiagram(diagram, cube, s, controller, estimator, truth, loggers)
+    return ScenarioDiagram(diagram, cube, s, controller, estimator, truth, brake=brake,
+                           supervisor=supervisor, loggers=loggers)
+
+
+def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
+    """The jump supervisor between the balance controller and the motor, and the brake."""
+    spec = cube.robot
+    if not spec.brakes:
+        raise ValueError(f"jump.enabled: robot {spec.name!r} has no brake in its spec (brakes)")
+    bs = spec.brakes[0]
+    cfg = s.jump.brake
+    wheel = spec.wheel_joints.index(bs.wheel_joint)
+    limit = s.controller.torque_limit or spec.motor.torque_limit or math.inf
+    sup = b.AddSystem(JumpSupervisor(spec.num_wheels, wheel, cube.X_BM.rotation().matrix(),
+                                     s.jump.supervisor, s.controller.period, limit))
+    sup.set_name("jump_supervisor")
+    for p in ("quaternion", "angular_velocity", "wheel_speed"):
+        b.Connect(sources[p], sup.GetInputPort(p))
+    b.Connect(controller.GetOutputPort("torque"), sup.GetInputPort("balance_torque"))
+    b.Connect(sup.GetOutputPort("balance_enable"), controller.GetInputPort("enable"))
+    brake = b.AddSystem(BrakeActuator(
+        cube, bs.wheel_joint, cfg, s.controller.period,
+        servo_delay=cfg.servo_delay or bs.servo_delay,
+        friction_torque=cfg.friction_torque or bs.friction_torque,
+        hold_time=cfg.hold_time or bs.hold_time))
+    brake.set_name("brake")
+    b.Connect(sup.GetOutputPort("brake_command"), brake.GetInputPort("command"))
+    b.Connect(cube.plant.get_state_output_port(), brake.GetInputPort("plant_state"))
+    ports["mode"] = sup.GetOutputPort("mode")
+    ports["attempts"] = sup.GetOutputPort("attempts")
+    ports["brake_engaged"] = brake.GetOutputPort("engaged")
+    ports["brake_damping"] = brake.GetOutputPort("damping")
+    return sup, brake, sup.GetOutputPort("motor_command")
 
 
 def _wheel_axial(spec):

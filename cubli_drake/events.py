@@ -123,6 +123,7 @@ class JumpConfig:
     retries: int = 2
     retry_factor: float = 1.15  # target speed multiplied on each retry
     max_speed_rpm: float = 4500.0
+    start: float = 1.0  # s; wait for the estimators' start-up window before anything
 
 
 class JumpSupervisor(LeafSystem):
@@ -189,7 +190,7 @@ class JumpSupervisor(LeafSystem):
             return new, t
 
         if mode == LYING:
-            if lying:
+            if lying and t >= c.start - 1e-12:
                 sign = -math.copysign(1.0, theta)  # the reaction presses it on the floor
                 mode, since = go(SPIN_UP)
         elif mode == SPIN_UP:

@@ -13,6 +13,7 @@ from typing import List
 from pydrake.common.yaml import yaml_load_typed
 
 from .control.lqr import LqrWeights
+from .events import BrakeConfig, JumpConfig
 from .control.pid import ParallelPidGains
 from .plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from .robots import ROBOT_IDS
@@ -73,6 +74,16 @@ class Disturbance:
 
 
 @dataclass
+class JumpSettings:
+    """Jump-up (paper 000 sections 3.5 and 4): a supervisor spins the wheel up, brakes,
+    and hands the robot to the balance controller (``controller``) when it arrives."""
+
+    enabled: bool = False
+    brake: BrakeConfig = field(default_factory=BrakeConfig)
+    supervisor: JumpConfig = field(default_factory=JumpConfig)
+
+
+@dataclass
 class Scenario:
     name: str = ""
     description: str = ""
@@ -83,6 +94,7 @@ class Scenario:
     motor: bool = True  # the robot's motor and driver model between controller and plant
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     disturbances: List[Disturbance] = field(default_factory=list)
+    jump: JumpSettings = field(default_factory=JumpSettings)
     initial: InitialState = field(default_factory=InitialState)
     duration: float = 5.0  # s
     log_period: float = 0.005  # s
@@ -112,6 +124,15 @@ class Scenario:
             value = getattr(obj, attr)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ScenarioError(f"{where}: {key}: {value!r} must be a positive number of seconds")
+        if self.jump.enabled:
+            try:
+                self.jump.brake.validate("jump.brake")
+            except ValueError as e:
+                raise ScenarioError(f"{where}: {e}") from None
+            if self.plant.pivot != "hinge":
+                raise ScenarioError(f"{where}: jump.enabled needs plant.pivot hinge (3-D jumps: not yet)")
+            if self.controller.type not in ("pid", "lqr"):
+                bad("controller.type (jump balance controller)", self.controller.type, ("pid", "lqr"))
         if self.initial.hold_until < 0 or (self.initial.hold_until > 0 and self.plant.pivot == "free"):
             raise ScenarioError(
                 f"{where}: initial.hold_until: {self.initial.hold_until!r} must be >= 0 and "

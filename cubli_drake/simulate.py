@@ -61,11 +61,34 @@ class SimulationResult:
             "wall_time_s": self.wall_time_s,
             "realtime_factor": s.duration / self.wall_time_s if self.wall_time_s > 0 else None,
         }
+        if "mode" in self.logs:
+            out.update(jump_summary(self.times, self.logs["mode"][0], self.logs["attempts"][0]))
         if self.estimator_error is not None:
             m = self.times >= s.sensors.bias_window + 1.0
             err = self.estimator_error[m] if np.any(m) else self.estimator_error
             out["estimator_rms_error_deg"] = float(np.degrees(np.sqrt(np.mean(err ** 2))))
         return out
+
+
+def jump_summary(times, mode, attempts) -> dict:
+    """The jump's mode sequence and timing (cubli_drake.events modes)."""
+    from .events import BALANCE, BRAKE, MODE_NAMES
+
+    seq = []
+    for k in range(len(mode)):
+        m = int(round(mode[k]))
+        if not seq or seq[-1][0] != MODE_NAMES[m]:
+            seq.append((MODE_NAMES[m], float(times[k])))
+    brake_t = [t for name, t in seq if name == MODE_NAMES[BRAKE]]
+    balance_t = [t for name, t in seq if name == MODE_NAMES[BALANCE]]
+    return {
+        # up and caught: the supervisor ended in balance (a catch that fell back is not)
+        "jumped": bool(seq) and seq[-1][0] == MODE_NAMES[BALANCE],
+        "modes": [{"mode": name, "t_s": t} for name, t in seq],
+        "brake_time_s": brake_t[-1] if brake_t else None,
+        "capture_time_s": balance_t[-1] if balance_t else None,
+        "attempts": int(attempts[-1]) + 1 if len(attempts) else 0,
+    }
 
 
 def set_initial_state(sd: ScenarioDiagram, context) -> None:
@@ -114,12 +137,13 @@ def simulate(s: Scenario, meshcat=None, progress: bool = False) -> SimulationRes
     if meshcat is not None:
         meshcat.StartRecording()
     start = time.perf_counter()
-    steps = max(1, int(math.ceil(s.duration / 1.0)))
-    for k in range(1, steps + 1):
-        simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
-        if progress:
-            print(f"\r[simulate] {s.name}: t = {context.get_time():6.2f} / {s.duration:.2f} s",
-                  end="", file=sys.stderr, flush=True)
+    if sd.brake is not None and sd.brake.kind == "ideal":
+        _run_with_ideal_brake(sd, simulator, context, progress)
+    else:
+        steps = max(1, int(math.ceil(s.duration / 1.0)))
+        for k in range(1, steps + 1):
+            simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
+            _progress(progress, s, context)
     wall = time.perf_counter() - start
     if progress:
         print(file=sys.stderr)
@@ -129,12 +153,42 @@ def simulate(s: Scenario, meshcat=None, progress: bool = False) -> SimulationRes
     return _score(sd, context, wall)
 
 
+def _progress(progress: bool, s: Scenario, context) -> None:
+    if progress:
+        print(f"\r[simulate] {s.name}: t = {context.get_time():6.2f} / {s.duration:.2f} s",
+              end="", file=sys.stderr, flush=True)
+
+
+def _run_with_ideal_brake(sd: ScenarioDiagram, simulator, context, progress: bool) -> None:
+    """Advance one controller period at a time and put the brake's damping (a plant
+    parameter) into the plant context: the ideal, impulsive brake (cubli_drake.events)."""
+    s, cube = sd.scenario, sd.cube
+    plant = cube.plant
+    pc = plant.GetMyMutableContextFromRoot(context)
+    bc = sd.brake.GetMyContextFromRoot(context)
+    joint = plant.GetJointByName(cube.robot.brakes[0].wheel_joint, cube.model)
+    base = joint.GetDamping(pc)
+    applied = base
+    T = s.controller.period
+    n = int(math.ceil(s.duration / T - 1e-9))
+    for k in range(1, n + 1):
+        simulator.AdvanceTo(min(s.duration, k * T))
+        d = base + sd.brake.GetOutputPort("damping").Eval(bc)[0]
+        if d != applied:
+            joint.SetDamping(pc, d)
+            applied = d
+        if k % int(round(1.0 / T)) == 0:
+            _progress(progress, s, context)
+
+
 def _score(sd: ScenarioDiagram, context, wall: float) -> SimulationResult:
     s, cube, plant = sd.scenario, sd.cube, sd.cube.plant
     log = {k: v.FindLog(context) for k, v in sd.loggers.items()}
     states = log["plant_state"].data()
     times = log["plant_state"].sample_times()
-    up0 = equilibrium_pose(cube, s.initial.equilibrium).rotation().matrix().T @ [0, 0, 1.0]
+    # Scored against where the robot should end: upright after a jump.
+    target = "upright" if s.jump.enabled else s.initial.equilibrium
+    up0 = equilibrium_pose(cube, target).rotation().matrix().T @ [0, 0, 1.0]
     scratch = plant.CreateDefaultContext()
     tilt = np.empty(len(times))
     R_true = []
@@ -151,6 +205,10 @@ def _score(sd: ScenarioDiagram, context, wall: float) -> SimulationResult:
         q = log["estimated_quaternion"].data()
         est_err = np.array([tilt_error(q[:, k], R_true[k]) for k in range(q.shape[1])])
     fallen = bool("fallen" in log and log["fallen"].data()[0, -1] > 0.5)
+    if sd.supervisor is not None:  # a jump: "fallen" is the supervisor giving up
+        from .events import STOPPED
+
+        fallen = bool(log["mode"].data()[0, -1] == STOPPED or fallen)
     return SimulationResult(
         scenario=s, times=times, tilt=tilt, wheel_speed=wheel,
         torque=log["torque"].data() if "torque" in log else np.zeros((0, 0)),

@@ -61,10 +61,39 @@ def test_list_json():
     assert out["pivots"]["free"] == ["lying", "edge", "corner"]
 
 
-def test_demo_json_drops_every_robot_to_rest():
-    out = json.loads(run("demo", "--duration", "2.0", "--json").stdout)
-    assert [d["robot"] for d in out["drops"]] == ["cube1d", "cubli_usp", "cubli_eth"]
-    for d in out["drops"]:
-        assert d["nan_free"]
-        assert d["rest_face_angle_deg"] < 0.5
-        assert d["energy_max_J"] <= 1.01 * d["energy_initial_J"]
+def test_demo_jumps_balances_and_writes_its_files(tmp_path):
+    out = json.loads(run("demo", "--duration", "10", "--out", str(tmp_path), "--json").stdout)
+    assert out["jumped"] and out["balanced"]
+    assert [m["mode"] for m in out["modes"]][-1] == "balance"
+    files = out["files"]
+    png = tmp_path / "cube1d_jump_balance.png"
+    assert files["figure"] == str(png) and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    html = (tmp_path / "cube1d_jump_balance.html").read_text()
+    assert "<html" in html.lower() and "animation" in html  # the recorded animation
+    assert "digraph" in (tmp_path / "cube1d_jump_balance_diagram.dot").read_text()
+
+
+def test_simulate_json_keys_and_logs(tmp_path):
+    out = json.loads(run("simulate", "diagrams/cube1d_edge_lqr.yaml", "--json", "--quiet",
+                         "--out", str(tmp_path)).stdout)
+    for key in ("balanced", "final_tilt_deg", "max_tilt_deg", "time_to_balance_s",
+                "max_wheel_speed_rpm", "wall_time_s", "realtime_factor"):
+        assert key in out
+    assert out["balanced"]
+    import numpy as np
+
+    logs = np.load(tmp_path / "cube1d_edge_lqr_logs.npz")
+    assert logs["tilt_rad"].shape == logs["time_s"].shape
+    assert abs(np.degrees(logs["tilt_rad"][0]) - 5.0) < 0.1
+
+
+def test_simulate_reports_estimator_error():
+    out = json.loads(run("simulate", "diagrams/cubli_eth_corner_lqr.yaml", "--json", "--quiet").stdout)
+    assert 0.0 < out["estimator_rms_error_deg"] < 0.5
+
+
+def test_sweep_jump_threshold_json():
+    out = json.loads(run("sweep", "jump-threshold", "--robot", "cube1d", "--brake", "ideal",
+                         "--json").stdout)
+    assert abs(out["relative_difference"]) < 0.05
+    assert out["threshold_rpm"] == pytest.approx(out["eq23_threshold_rpm"], rel=0.05)

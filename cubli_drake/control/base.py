@@ -8,6 +8,7 @@ A controller is a LeafSystem updated periodically at its period (5 ms by default
 [N m], clips them to +-``torque_limit`` and holds them on ``torque`` until the next tick.
 
 ``start``: the output is zero until then (an estimator's start-up window).
+``gated``: an ``enable`` input port; below 0.5 the controller is off and reset.
 
 Fall detector: once the tilt from the controller's reference exceeds ``fall_limit``
 (39 deg, paper 000 section 4.2) the output is zero for good (``fallen`` = 1).
@@ -36,10 +37,13 @@ class DiscreteController(LeafSystem):
 
     def __init__(self, num_wheels: int, period: float = DEFAULT_PERIOD,
                  torque_limit: float = math.inf, fall_limit: float = FALL_LIMIT,
-                 start: float = 0.0):
+                 start: float = 0.0, gated: bool = False):
         super().__init__()
         self._n = num_wheels
         self._start = check_positive("start", start, allow_zero=True)
+        # Gated: an ``enable`` input (e.g. the jump supervisor's hand-over) resets and
+        # silences the controller while it is below 0.5.
+        self.enable = self.DeclareVectorInputPort("enable", 1) if gated else None
         self._period = check_positive("period", period)
         self._limit = check_positive("torque_limit", torque_limit)
         self._fall_limit = check_positive("fall_limit", fall_limit)
@@ -77,10 +81,18 @@ class DiscreteController(LeafSystem):
     def update_internal_state(self, context, discrete_state) -> None:
         """Subclasses with their own discrete state (integrators, filters) write it here."""
 
+    def reset_internal_state(self, context, discrete_state) -> None:
+        """Back to the initial internal state (called while a gated controller is off)."""
+
     # ---- the tick
     def _tick(self, context, discrete_state):
         if context.get_time() < self._start - 1e-12:
             return  # not started: output stays zero, internal state untouched
+        if self.enable is not None and self.enable.Eval(context)[0] < 0.5:
+            discrete_state.set_value(self._fallen, [0.0])
+            discrete_state.set_value(self._torque, np.zeros(self._n))
+            self.reset_internal_state(context, discrete_state)
+            return
         fallen = context.get_discrete_state(self._fallen).value()[0] > 0.5
         if not fallen and abs(self.tilt(context)) > self._fall_limit:
             fallen = True

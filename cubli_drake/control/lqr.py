@@ -172,10 +172,11 @@ class LqrController(DiscreteController):
     """
 
     def __init__(self, design: LqrDesign, period: float = DEFAULT_PERIOD,
-                 torque_limit: Optional[float] = None, fall_limit: float = FALL_LIMIT, start: float = 0.0):
+                 torque_limit: Optional[float] = None, fall_limit: float = FALL_LIMIT, start: float = 0.0,
+                 gated: bool = False):
         spec = load_robot(design.robot)
         limit = torque_limit if torque_limit is not None else (spec.motor.torque_limit or math.inf)
-        super().__init__(spec.num_wheels, period, limit, fall_limit, start)
+        super().__init__(spec.num_wheels, period, limit, fall_limit, start, gated)
         self._d = design
         names = design.state_names
         self._wheel_q = [names.index(f"{j}_q") for j in spec.wheel_joints]
@@ -238,6 +239,10 @@ class LqrController(DiscreteController):
             dx[self._i_rpy[2]] = 0.0
         z = context.get_discrete_state(self._z).value()
         return -(self._d.K @ np.concatenate([dx, z]))
+
+    def reset_internal_state(self, context, discrete_state):
+        discrete_state.set_value(self._z, np.zeros(len(self._d.integrated)))
+        discrete_state.set_value(self._yaw, [0.0, 0.0])
 
     def update_internal_state(self, context, discrete_state):
         if self._d.integrated:

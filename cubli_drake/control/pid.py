@@ -76,10 +76,11 @@ class ParallelPid(DiscreteController):
 
     def __init__(self, robot, R_BM: np.ndarray, gains: ParallelPidGains = None,
                  period: float = DEFAULT_PERIOD, torque_limit: float = None,
-                 fall_limit: float = FALL_LIMIT, wheel: int = 0, start: float = 0.0):
+                 fall_limit: float = FALL_LIMIT, wheel: int = 0, start: float = 0.0,
+                 gated: bool = False):
         spec = load_robot(robot)
         limit = torque_limit if torque_limit is not None else (spec.motor.torque_limit or math.inf)
-        super().__init__(spec.num_wheels, period, limit, fall_limit, start)
+        super().__init__(spec.num_wheels, period, limit, fall_limit, start, gated)
         self._g = gains or ParallelPidGains()
         self._g.validate()
         if not 0 <= wheel < spec.num_wheels:
@@ -123,6 +124,9 @@ class ParallelPid(DiscreteController):
         out = np.zeros(self.num_wheels)
         out[self._wheel] = u
         return out
+
+    def reset_internal_state(self, context, discrete_state):
+        discrete_state.set_value(self._mem, np.zeros(5))
 
     def update_internal_state(self, context, discrete_state):
         u, e_t, e_w = self._terms(context)

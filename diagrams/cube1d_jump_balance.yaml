@@ -1,0 +1,28 @@
+# Paper 000 sections 4.1-4.2 and 5 (Figs. 13-14, 18-20): cube1d lying on its face, the
+# supervisor waits for the AHRS's 1 s start-up, spins the wheel up to 3000 rpm in 5 s
+# through the motor model, cuts the motor and triggers the servo brake; the cube flies
+# up and the parallel PID catches it in the -6 .. -39 deg window and balances it.
+description: "cube1d jump-up from lying and balance: spin-up, brake, flight, catch (AHRS in the loop)"
+robot: cube1d
+plant:
+  pivot: hinge
+  time_step: 0.001
+estimator: ahrs
+sensors:
+  noise: true
+  seed: 0
+  bias_window: 1.0
+controller:
+  type: pid
+  period: 0.005
+jump:
+  enabled: true
+  brake:
+    kind: modelled
+  supervisor:
+    target_speed_rpm: 3000.0
+    spin_up_time: 5.0
+    start: 1.0
+initial:
+  equilibrium: lying
+duration: 20.0
