@@ -1,0 +1,91 @@
+"""Regenerate the figures of docs/ from the shipped scenarios.
+
+Run: .venv/bin/python docs/figures/make_figures.py   (about a minute)
+"""
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from cubli_drake.scenario import diagrams_dir, load_scenario  # noqa: E402
+from cubli_drake.simulate import simulate  # noqa: E402
+from cubli_drake.sweep import RPM, jump_threshold  # noqa: E402
+from cubli_drake.viz import plot_response  # noqa: E402
+
+HERE = Path(__file__).parent
+
+
+def response(name):
+    s = load_scenario(diagrams_dir() / f"{name}.yaml")
+    r = simulate(s)
+    plot_response(r, HERE / f"{name}.png", title=s.description)
+    return r.summary()
+
+
+def exp3():
+    """Paper 003 Exp. 3 (Figs. 27-28): FL against the linear PD, 0.2 and 0.5 N m."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    rows = []
+    for torque, ax in ((0.2, axes[0]), (0.5, axes[1])):
+        for ctrl, style in (("feedback_linearization", "C0"), ("euler_pd", "C3")):
+            s = load_scenario(diagrams_dir() / "cubli_usp_disturbance.yaml")
+            s.controller.type = ctrl
+            s.disturbances[0].torque = [torque, torque, 0.0]
+            r = simulate(s)
+            out = r.summary()
+            rows.append({"torque_Nm": torque, "controller": ctrl, "peak_tilt_deg": out["max_tilt_deg"],
+                         "recovered": out["balanced"]})
+            label = f"{ctrl}: peak {out['max_tilt_deg']:.1f} deg, {'recovers' if out['balanced'] else 'falls'}"
+            ax.plot(r.times, np.degrees(r.tilt), style, label=label)
+        ax.axvspan(1.0, 1.2, color="0.9")
+        ax.set_ylabel("tilt [deg]")
+        ax.set_title(f"{torque} N m for 0.2 s on the x and y motors", fontsize=9)
+        ax.legend(fontsize=8)
+    axes[1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(HERE / "cubli_usp_exp3.png", dpi=110)
+    plt.close(fig)
+    return rows
+
+
+def threshold():
+    fig, ax = plt.subplots(figsize=(7, 4))
+    out = {}
+    for brake, style in (("ideal", "C0o-"), ("modelled", "C1s-")):
+        r = jump_threshold("cube1d", brake, processes=2)
+        s = r.summary()
+        out[brake] = {k: s[k] for k in ("threshold_rpm", "eq23_threshold_rpm", "relative_difference")}
+        runs = [x for x in s["runs"] if not x["reached_upright"]] + [x for x in s["runs"] if x["reached_upright"]]
+        runs.sort(key=lambda x: x["speed_rpm"])
+        ax.plot([x["speed_rpm"] for x in runs], [min(x["max_tilt_deg"], 0.0) for x in runs], style,
+                label=f"{brake} brake: threshold {s['threshold_rpm']:.0f} rpm", ms=3)
+        w23 = s["eq23_threshold_rpm"]
+    ax.axvline(w23, color="k", ls="--", lw=1, label=f"eq. (23) from the plant: {w23:.0f} rpm")
+    ax.set_xlabel("wheel speed at the brake [rpm]")
+    ax.set_ylabel("highest tilt reached [deg] (0 = upright)")
+    ax.set_title("cube1d jump-up from lying (-45 deg) on the hinge", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "cube1d_jump_threshold.png", dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main():
+    results = {name: response(name) for name in
+               ("cube1d_jump_balance", "cube1d_balance_pid", "cubli_usp_corner_fl", "cubli_eth_corner_lqr")}
+    results["exp3"] = exp3()
+    results["threshold"] = threshold()
+    (HERE / "figures.json").write_text(json.dumps(results, indent=1, default=str))
+    print(json.dumps({"exp3": results["exp3"], "threshold": results["threshold"]}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
