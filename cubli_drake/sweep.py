@@ -12,6 +12,7 @@ Runs go to a process pool on all local cores.
 """
 
 import math
+import multiprocessing
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -160,7 +161,10 @@ def _pool_map(processes: int):
     def run(jobs):
         if processes <= 1 or len(jobs) == 1:
             return [_job(j) for j in jobs]
-        with ProcessPoolExecutor(max_workers=min(processes, len(jobs))) as pool:
+        # spawn, not fork: the parent runs Drake's threads, and fork() of a threaded
+        # process can deadlock (Python 3.12 warns about it).
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(processes, len(jobs)), mp_context=ctx) as pool:
             return list(pool.map(_job, jobs))
     return run
 
