@@ -261,7 +261,8 @@ def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
     cfg = s.jump.brake
     wheel = spec.wheel_joints.index(bs.wheel_joint)
     limit = s.controller.torque_limit or spec.motor.torque_limit or math.inf
-    sup = b.AddSystem(JumpSupervisor(spec.num_wheels, wheel, cube.X_BM.rotation().matrix(),
+    R_BM = cube.X_BM.rotation().matrix() if cube.X_BM is not None else _edge_R_BM(spec)
+    sup = b.AddSystem(JumpSupervisor(spec.num_wheels, wheel, R_BM,
                                      s.jump.supervisor, s.controller.period, limit))
     sup.set_name("jump_supervisor")
     for p in ("quaternion", "angular_velocity", "wheel_speed"):

@@ -129,8 +129,8 @@ class Scenario:
                 self.jump.brake.validate("jump.brake")
             except ValueError as e:
                 raise ScenarioError(f"{where}: {e}") from None
-            if self.plant.pivot != "hinge":
-                raise ScenarioError(f"{where}: jump.enabled needs plant.pivot hinge (3-D jumps: not yet)")
+            if self.plant.pivot not in ("hinge", "free"):
+                bad("plant.pivot (a jump from a face to an edge)", self.plant.pivot, ("hinge", "free"))
             if self.controller.type not in ("pid", "lqr"):
                 bad("controller.type (jump balance controller)", self.controller.type, ("pid", "lqr"))
         if self.initial.hold_until < 0 or (self.initial.hold_until > 0 and self.plant.pivot == "free"):

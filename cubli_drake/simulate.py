@@ -187,7 +187,7 @@ def _score(sd: ScenarioDiagram, context, wall: float) -> SimulationResult:
     states = log["plant_state"].data()
     times = log["plant_state"].sample_times()
     # Scored against where the robot should end: upright after a jump.
-    target = "upright" if s.jump.enabled else s.initial.equilibrium
+    target = ("edge" if s.plant.pivot == "free" else "upright") if s.jump.enabled else s.initial.equilibrium
     up0 = equilibrium_pose(cube, target).rotation().matrix().T @ [0, 0, 1.0]
     scratch = plant.CreateDefaultContext()
     tilt = np.empty(len(times))

@@ -107,3 +107,24 @@ def test_failed_jump_retries_then_stops(case):
     names = [m["mode"] for m in out["modes"]]
     assert names.count("failed") == 2 and names[-1] == "stopped"
     assert np.all(np.isfinite(r.states))
+
+
+def test_cubli_eth_jumps_from_face_to_edge_on_the_ground():
+    """Paper 001 Fig. 2a on the free pivot (ground contact with friction), the
+    six-accelerometer estimator in the loop: it pivots on its bottom edge, lands on
+    the edge and the edge LQR balances it there."""
+    s = load_scenario(diagrams_dir() / "cubli_eth_jump.yaml")
+    r = simulate(s)
+    out = r.summary()
+    assert out["jumped"] and out["balanced"], out
+    assert [m["mode"] for m in out["modes"]] == ["lying", "spin_up", "brake", "flight", "balance"]
+    # it stayed on its edge: the two edge spheres on the ground, not sliding away
+    from cubli_drake.diagram import build_scenario_diagram
+    from cubli_drake import physics
+
+    cube = build_scenario_diagram(s).cube
+    ctx = cube.plant.CreateDefaultContext()
+    cube.plant.SetPositionsAndVelocities(ctx, r.states[:, -1])
+    assert abs(physics.lowest_point_height(cube, ctx)) < 1e-3
+    X = physics.body_pose(cube, ctx)
+    assert np.linalg.norm(X.translation()[:2]) < 0.02  # m: where it started, within 2 cm

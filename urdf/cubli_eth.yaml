@@ -56,7 +56,24 @@ encoder:
   rate: 200.0
   velocity: driver
   speed_noise: 0.5
-brakes: []
+brakes:
+  # The jump-up brakes of the IROS 2012 Cubli (paper 001 ref. [8]; Fig. 2a: "by suddenly
+  # braking its reaction wheels"): one per wheel; values assumed.
+  - wheel_joint: wheel_1_joint
+    pad_frame: body
+    servo_delay: 0.02
+    friction_torque: 3.0
+    hold_time: 0.3
+  - wheel_joint: wheel_2_joint
+    pad_frame: body
+    servo_delay: 0.02
+    friction_torque: 3.0
+    hold_time: 0.3
+  - wheel_joint: wheel_3_joint
+    pad_frame: body
+    servo_delay: 0.02
+    friction_torque: 3.0
+    hold_time: 0.3
 sources:
   paper: "shared/papers/gajamohan2013_eth_cubli.txt"
   mass_properties: "assumed, documented in cubli_eth.urdf"

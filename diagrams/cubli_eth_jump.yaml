@@ -1,0 +1,29 @@
+# Paper 001 Fig. 2a (face to edge), on the free pivot with ground contact: cubli_eth lies
+# on its face, wheel 1 spins up to 2400 rpm (the plant's threshold on the hinge is
+# 2083 rpm, eq. (23) from the plant 2073 rpm), its brake fires, the cube pivots on its
+# bottom edge and the edge LQR catches it there.  The six-accelerometer estimator is in
+# the loop.  Edge to corner (Fig. 2b): not attempted yet (see issue #5's note).
+description: "cubli_eth face to edge on the ground (free pivot), brake wheel 1, LQR catches"
+robot: cubli_eth
+plant:
+  pivot: free
+  time_step: 0.001
+estimator: multi_accelerometer
+sensors:
+  noise: true
+  seed: 0
+  bias_window: 1.0
+controller:
+  type: lqr
+  period: 0.005
+jump:
+  enabled: true
+  brake:
+    kind: modelled
+  supervisor:
+    target_speed_rpm: 2400.0
+    spin_up_time: 3.0
+    start: 1.0
+initial:
+  equilibrium: lying
+duration: 10.0
