@@ -245,7 +245,17 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
+        from .meshcat_extras import MeshcatExtras
+
         MeshcatVisualizer.AddToBuilder(b, cube.scene_graph, meshcat)
+        extras = b.AddSystem(MeshcatExtras(meshcat, cube, with_estimate=estimator is not None,
+                                           with_brake=brake is not None))
+        extras.set_name("meshcat_extras")
+        b.Connect(plant.get_state_output_port(), extras.GetInputPort("plant_state"))
+        if estimator is not None:
+            b.Connect(estimator.GetOutputPort("quaternion"), extras.GetInputPort("estimated_quaternion"))
+        if brake is not None:
+            b.Connect(brake.GetOutputPort("engaged"), extras.GetInputPort("brake_engaged"))
     diagram = b.Build()
     diagram.set_name(s.name or "scenario")
     return ScenarioDiagram(diagram, cube, s, controller, estimator, truth, brake=brake,

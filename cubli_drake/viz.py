@@ -21,7 +21,14 @@ def start_meshcat(host: str = "localhost", port=None):
     params.host = host
     if port:
         params.port = port
-    return Meshcat(params)
+    meshcat = Meshcat(params)
+    frame_the_cube(meshcat)
+    return meshcat
+
+
+def frame_the_cube(meshcat) -> None:
+    """Put the camera half a metre from the pivot, looking at a 15 cm cube."""
+    meshcat.SetCameraPose(np.array([0.45, -0.55, 0.32]), np.array([0.0, 0.04, 0.08]))
 
 
 def write_recording(meshcat, path: Path) -> Path:

@@ -1,0 +1,53 @@
+"""Meshcat: bound to localhost, headless, and the recording shows the cube (a screenshot
+of the exported HTML in headless Chromium, which .ci/run installs)."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cubli_drake.scenario import diagrams_dir, load_scenario
+from cubli_drake.simulate import simulate
+from cubli_drake.viz import start_meshcat, write_recording
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    meshcat = start_meshcat()  # localhost
+    s = load_scenario(diagrams_dir() / "cube1d_jump_balance.yaml")
+    s.duration = 8.0
+    simulate(s, meshcat=meshcat)
+    path = write_recording(meshcat, tmp_path_factory.mktemp("rec") / "jump.html")
+    return meshcat, path
+
+
+def test_meshcat_binds_localhost_and_records(recording):
+    meshcat, path = recording
+    assert meshcat.web_url().startswith("http://localhost:")
+    html = path.read_text()
+    assert "animation" in html and len(html) > 100_000  # the scene and its packed animation
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed (.ci/run installs it)")
+def test_screenshot_of_the_recording_shows_the_cube(recording, tmp_path):
+    _, path = recording
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+         "--enable-unsafe-swiftshader", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run",
+         f"--user-data-dir={tmp_path / 'profile'}", "--window-size=900,700",
+         "--virtual-time-budget=8000", f"--screenshot={shot}", path.as_uri()],
+        check=True, capture_output=True, timeout=120)
+    import matplotlib.image
+
+    img = matplotlib.image.imread(str(shot))[..., :3]
+    # the wheel is orange (0.85, 0.35, 0.1): count such pixels near the centre
+    h, w, _ = img.shape
+    centre = img[h // 4: 3 * h // 4, w // 4: 3 * w // 4]
+    orange = (centre[..., 0] > 0.6) & (centre[..., 1] < 0.5) & (centre[..., 2] < 0.4)
+    assert orange.sum() > 300, f"only {orange.sum()} orange pixels: no wheel on screen"
