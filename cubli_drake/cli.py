@@ -178,6 +178,11 @@ def _write_recording(meshcat, path: Path) -> Path:
     return path
 
 
+def _meshcat_address_args(s) -> None:
+    s.add_argument("--host", default="localhost", help="Meshcat host (default localhost)")
+    s.add_argument("--port", type=int, default=None, help="Meshcat port")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .plant import EQUILIBRIA, PIVOTS
 
@@ -209,8 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", help="path to a scenario YAML file")
     s.add_argument("--duration", type=float, default=None, help="override the duration [s]")
     s.add_argument("--meshcat", action="store_true", help="show it in Meshcat")
-    s.add_argument("--host", default="localhost", help="Meshcat host (default localhost)")
-    s.add_argument("--port", type=int, default=None, help="Meshcat port")
+    _meshcat_address_args(s)
     s.add_argument("--out", default=None, help="folder for logs (npz), summary and recording")
     s.add_argument("--quiet", action="store_true", help="no progress on stderr")
     s.add_argument("--json", action="store_true")
@@ -230,8 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", nargs="?", default=None, help="another scenario file")
     s.add_argument("--duration", type=float, default=None, help="override the duration [s]")
     s.add_argument("--no-meshcat", action="store_true", help="skip Meshcat and the recording")
-    s.add_argument("--host", default="localhost", help="Meshcat host (default localhost)")
-    s.add_argument("--port", type=int, default=None, help="Meshcat port")
+    _meshcat_address_args(s)
     s.add_argument("--out", default="out/demo", help="folder for the recording and figures")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_demo)

@@ -68,10 +68,10 @@ from typing import Optional, Sequence, Tuple, Union
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from ..estimation import quat_multiply, quat_to_rotation  # noqa: F401  (re-exported)
 from ..plant import GRAVITY, mass_properties
 from ..robots import RobotSpec, WheelFriction, load_robot
-
-FALL_LIMIT = math.radians(39.0)  # paper 000 section 4.2 ("lying" beyond 39 deg)
+from .base import FALL_LIMIT  # paper 000 section 4.2 ("lying" beyond 39 deg)
 E_Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -91,23 +91,6 @@ def _check(name: str, value, *, allow_zero: bool = False) -> float:
 
 
 # ------------------------------------------------------------------ quaternions
-
-
-def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product p o q of [w, x, y, z] quaternions (paper 003 eq. 13)."""
-    pw, pv = p[0], np.asarray(p[1:])
-    qw, qv = q[0], np.asarray(q[1:])
-    return np.concatenate([[pw * qw - pv @ qv], pw * qv + qw * pv + np.cross(pv, qv)])
-
-
-def quat_to_rotation(q: np.ndarray) -> np.ndarray:
-    """R_WB of a unit quaternion [w, x, y, z] of R_WB (Drake's convention)."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (w * y + x * z)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
