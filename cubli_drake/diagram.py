@@ -10,7 +10,7 @@ from typing import Dict, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import Adder, LogVectorOutput
 
 from .control.base import DiscreteController
 from .control.lqr import LqrController, design_lqr
@@ -19,7 +19,7 @@ from .control.euler_pd import EulerPd
 from .control.feedback_linearization import FeedbackLinearization, SinusoidalYaw
 from .control.pid import ParallelPid
 from .estimation import WheelSpeedObserver
-from .events import BrakeActuator, JumpSupervisor
+from .events import BrakeActuator, JumpSupervisor, add_brake
 from .estimator_wiring import add_estimators
 from .plant import CubePlant, add_cube_plant
 from .robots import load_robot
@@ -217,7 +217,7 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
 
     forces = []
     if brake is not None:
-        forces.append(brake.GetOutputPort("generalized_force"))
+        forces.append(ports.pop("brake_force"))
     if s.disturbances:
         dist = b.AddSystem(DisturbanceTorque(cube, s.disturbances))
         dist.set_name("disturbance")
@@ -277,8 +277,11 @@ def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
     sup.set_name("jump_supervisor")
     for p in ("quaternion", "angular_velocity", "wheel_speed"):
         b.Connect(sources[p], sup.GetInputPort(p))
-    b.Connect(controller.GetOutputPort("torque"), sup.GetInputPort("balance_torque"))
     b.Connect(sup.GetOutputPort("balance_enable"), controller.GetInputPort("enable"))
+    total = b.AddSystem(Adder(2, spec.num_wheels))  # gated balance torque + spin-up torque
+    total.set_name("motor_command")
+    b.Connect(controller.GetOutputPort("torque"), total.get_input_port(0))
+    b.Connect(sup.GetOutputPort("spin_command"), total.get_input_port(1))
     brake = b.AddSystem(BrakeActuator(
         cube, bs.wheel_joint, cfg, s.controller.period,
         servo_delay=cfg.servo_delay or bs.servo_delay,
@@ -286,12 +289,12 @@ def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
         hold_time=cfg.hold_time or bs.hold_time))
     brake.set_name("brake")
     b.Connect(sup.GetOutputPort("brake_command"), brake.GetInputPort("command"))
-    b.Connect(cube.plant.get_state_output_port(), brake.GetInputPort("plant_state"))
+    ports["brake_force"] = add_brake(b, cube, brake)
     ports["mode"] = sup.GetOutputPort("mode")
     ports["attempts"] = sup.GetOutputPort("attempts")
     ports["brake_engaged"] = brake.GetOutputPort("engaged")
     ports["brake_damping"] = brake.GetOutputPort("damping")
-    return sup, brake, sup.GetOutputPort("motor_command")
+    return sup, brake, total.get_output_port()
 
 
 def _wheel_axial(spec):

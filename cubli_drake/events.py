@@ -49,9 +49,10 @@ class BrakeConfig:
 
 
 class BrakeActuator(LeafSystem):
-    """Input ``command`` (1: >0.5 engage) and ``plant_state``; outputs
-    ``generalized_force`` (nv), ``damping`` (1, N m s/rad for the ideal mode) and
-    ``engaged`` (1)."""
+    """The pad's state machine.  Input ``command`` (1: >0.5 engage); outputs ``engaged``
+    (1) and ``damping`` (1, N m s/rad for the ideal mode).  ``add_brake`` turns
+    ``engaged`` into the friction torque with Drake primitives (nothing in Python runs
+    on every plant step)."""
 
     def __init__(self, cube, wheel_joint: str, config: BrakeConfig, period: float,
                  servo_delay: float, friction_torque: float, hold_time: float):
@@ -69,11 +70,9 @@ class BrakeActuator(LeafSystem):
         h = plant.time_step() or 1e-3
         self._w_s = max(config.slip_speed, 1.5 * friction_torque * h / axial)
         self._cmd = self.DeclareVectorInputPort("command", 1)
-        self._state = self.DeclareVectorInputPort("plant_state", self._nq + self._nv)
         # [commanded at (s, -1 = not), engaged 0/1]
         self._x = self.DeclareDiscreteState([-1.0, 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareVectorOutputPort("generalized_force", self._nv, self._force)
         self.DeclareVectorOutputPort(
             "damping", 1, lambda c, o: o.SetFromVector([IDEAL_DAMPING if (self._kind == "ideal" and self._on(c)) else 0.0]),
             prerequisites_of_calc={self.xd_ticket()})
@@ -103,12 +102,42 @@ class BrakeActuator(LeafSystem):
         on = 1.0 if (t - t0 >= self._delay - 1e-12 and (self._hold <= 0 or t - t0 < self._delay + self._hold)) else 0.0
         discrete_state.set_value(self._x, [t0, on])
 
-    def _force(self, context, out):
-        f = np.zeros(self._nv)
-        if self._kind == "modelled" and self._on(context):
-            w = self._state.Eval(context)[self._nq + self._v]
-            f[self._v] = -self._T_b * math.tanh(w / self._w_s)
-        out.SetFromVector(f)
+    @property
+    def friction_torque(self) -> float:
+        return self._T_b
+
+    @property
+    def wheel_velocity_index(self) -> int:
+        return self._v
+
+
+def add_brake(builder, cube, actuator: "BrakeActuator"):
+    """The pad's friction on the wheel joint as a plant generalized force (nv), from
+    ``actuator``'s ``engaged`` and the plant state: -engaged T_b tanh(w / w_s) for the
+    modelled pad, zero for the ideal one (its lock is the joint damping).  Built from
+    MatrixGain, Multiplexer and a SymbolicVectorSystem, so it runs in C++."""
+    from pydrake.symbolic import Variable, tanh
+    from pydrake.systems.primitives import MatrixGain, Multiplexer, SymbolicVectorSystem
+
+    plant = cube.plant
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    pick = np.zeros((1, nq + nv))
+    pick[0, nq + actuator.wheel_velocity_index] = 1.0
+    speed = builder.AddSystem(MatrixGain(pick))
+    speed.set_name("brake_wheel_speed")
+    builder.Connect(plant.get_state_output_port(), speed.get_input_port())
+    mux = builder.AddSystem(Multiplexer([1, 1]))
+    mux.set_name("brake_inputs")
+    builder.Connect(actuator.GetOutputPort("engaged"), mux.get_input_port(0))
+    builder.Connect(speed.get_output_port(), mux.get_input_port(1))
+    on, w = Variable("engaged"), Variable("w")
+    gain = actuator.friction_torque if actuator.kind == "modelled" else 0.0
+    out = [0.0 * on] * nv
+    out[actuator.wheel_velocity_index] = -gain * on * tanh(w / actuator.slip_speed)
+    friction = builder.AddSystem(SymbolicVectorSystem(input=[on, w], output=out))
+    friction.set_name("brake_friction")
+    builder.Connect(mux.get_output_port(), friction.get_input_port())
+    return friction.get_output_port()
 
 
 @dataclass
@@ -129,9 +158,10 @@ class JumpConfig:
 class JumpSupervisor(LeafSystem):
     """Paper 000 Figs. 13-14 as a state machine on the hinge (the tilt about the axle).
 
-    Inputs: ``quaternion``, ``angular_velocity`` (estimate), ``wheel_speed``,
-    ``balance_torque`` (the balance controller's output).  Outputs: ``motor_command``,
-    ``brake_command``, ``balance_enable``, ``mode``, ``attempts``, ``target_speed``.
+    Inputs: ``quaternion``, ``angular_velocity`` (estimate), ``wheel_speed``.  Outputs:
+    ``spin_command`` (the spin-up torque, held), ``brake_command``, ``balance_enable``
+    (the balance controller's gate: it outputs zero while off, so the motor command is
+    the sum of the two, an Adder), ``mode``, ``attempts``, ``target_speed``.
     """
 
     def __init__(self, num_wheels: int, wheel: int, R_BM, config: JumpConfig, period: float,
@@ -145,13 +175,12 @@ class JumpSupervisor(LeafSystem):
         self.quaternion = self.DeclareVectorInputPort("quaternion", 4)
         self.angular_velocity = self.DeclareVectorInputPort("angular_velocity", 3)
         self.wheel_speed = self.DeclareVectorInputPort("wheel_speed", num_wheels)
-        self.balance_torque = self.DeclareVectorInputPort("balance_torque", num_wheels)
         # [mode, mode entered at, attempts, target speed rad/s, spin sign, motor cmd]
         w0 = config.target_speed_rpm * 2 * math.pi / 60
         self._x = self.DeclareDiscreteState([LYING, 0.0, 0.0, w0, 1.0, 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(self._T, 0.0, self._update)
         xd = {self.xd_ticket()}
-        self.DeclareVectorOutputPort("motor_command", num_wheels, self._motor, prerequisites_of_calc=xd | {self.all_input_ports_ticket()})
+        self.DeclareVectorOutputPort("spin_command", num_wheels, self._spin, prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("brake_command", 1, lambda c, o: o.SetFromVector([1.0 if self._mode(c) == BRAKE else 0.0]), prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("balance_enable", 1, lambda c, o: o.SetFromVector([1.0 if self._mode(c) == BALANCE else 0.0]), prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("mode", 1, lambda c, o: o.SetFromVector([self._mode(c)]), prerequisites_of_calc=xd)
@@ -168,12 +197,9 @@ class JumpSupervisor(LeafSystem):
         q = self.quaternion.Eval(context)
         return hinge_angle_and_rate(q / np.linalg.norm(q), self.angular_velocity.Eval(context), self._R_BM)
 
-    def _motor(self, context, out):
-        mode = self._mode(context)
+    def _spin(self, context, out):
         u = np.zeros(self._n)
-        if mode == BALANCE:
-            u = np.asarray(self.balance_torque.Eval(context), float).copy()
-        elif mode == SPIN_UP:
+        if self._mode(context) == SPIN_UP:
             u[self._wheel] = self._s(context)[5]
         out.SetFromVector(u)
 

@@ -73,7 +73,7 @@ def jump_once(robot: str, brake: str, speed: float, duration: float = 1.5) -> Ju
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from .events import BrakeActuator, BrakeConfig
+    from .events import BrakeActuator, BrakeConfig, add_brake
     from .plant import PlantConfig, add_cube_plant, set_equilibrium
     from .robots import load_robot
 
@@ -92,8 +92,7 @@ def jump_once(robot: str, brake: str, speed: float, duration: float = 1.5) -> Ju
     actuator = b.AddSystem(BrakeActuator(cube, bs.wheel_joint, cfg, period, servo_delay=0.0,
                                          friction_torque=bs.friction_torque, hold_time=0.0))
     b.Connect(on.get_output_port(), actuator.GetInputPort("command"))
-    b.Connect(plant.get_state_output_port(), actuator.GetInputPort("plant_state"))
-    b.Connect(actuator.GetOutputPort("generalized_force"), plant.get_applied_generalized_force_input_port())
+    b.Connect(add_brake(b, cube, actuator), plant.get_applied_generalized_force_input_port())
     diagram = b.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
