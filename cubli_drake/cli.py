@@ -43,6 +43,11 @@ def cmd_list(args) -> int:
 def cmd_analyze(args) -> int:
     from .analysis import linearize
 
+    if args.scenario is not None:
+        return _analyze_scenario(args)
+    missing = [f"--{n}" for n in ("robot", "pivot", "equilibrium") if getattr(args, n) is None]
+    if missing:
+        raise ValueError(f"analyze needs {', '.join(missing)} (or a scenario file with --closed-loop)")
     start = time.perf_counter()
     lin = linearize(
         args.robot,
@@ -69,6 +74,35 @@ def cmd_analyze(args) -> int:
             print(f"    s = {m['eigenvalue'][0]:+.6f}{m['eigenvalue'][1]:+.6f}j  "
                   f"mostly {', '.join(m.get('dominant_states', []))}")
     return 0
+
+
+def _analyze_scenario(args) -> int:
+    """``analyze diagrams/X.yaml --closed-loop``: the scenario's controller closing the
+    loop on Drake's linearization, continuous and sampled at the controller period."""
+    if not args.closed_loop:
+        raise ValueError("analyze SCENARIO needs --closed-loop (the open-loop analysis takes --robot)")
+    from .closed_loop import closed_loop_analysis
+
+    start = time.perf_counter()
+    out = closed_loop_analysis(args.scenario).summary()
+    if args.roa:
+        from .roa import roa_analysis
+
+        out.update(roa_analysis(args.scenario).summary())
+    out["wall_time_s"] = time.perf_counter() - start
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"closed loop of {args.scenario}: {'STABLE' if out['stable'] else 'NOT STABLE'}")
+    print("  continuous closed-loop eigenvalues (1/s):")
+    for re_, im in out["closed_loop_eigenvalues"]:
+        print(f"    {re_:+12.5f} {im:+12.5f}j")
+    for m in out.get("marginal_modes", []):
+        print(f"  marginal: {m}")
+    for m in out.get("margins", []):
+        print(f"  margins: {m}")
+    print(f"  note: {out.get('note', '')}")
+    return 0 if out["stable"] else 3
 
 
 def cmd_simulate(args) -> int:
@@ -198,11 +232,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_list)
 
-    s = sub.add_parser("analyze", help="linearize the plant at an equilibrium")
-    s.add_argument("--robot", required=True, type=_robot_arg,
+    s = sub.add_parser("analyze", help="linearize the plant at an equilibrium, or a scenario's closed loop")
+    s.add_argument("scenario", nargs="?", default=None, help="a scenario file (with --closed-loop)")
+    s.add_argument("--closed-loop", action="store_true", help="the scenario's controller on the linearized plant")
+    s.add_argument("--roa", action="store_true", help="with --closed-loop: the region of attraction too")
+    s.add_argument("--robot", type=_robot_arg,
                    help="cube1d, cubli_usp, cubli_eth, or a path to a robot spec/URDF")
-    s.add_argument("--pivot", required=True, choices=PIVOTS)
-    s.add_argument("--equilibrium", required=True, choices=all_equilibria)
+    s.add_argument("--pivot", choices=PIVOTS)
+    s.add_argument("--equilibrium", choices=all_equilibria)
     s.add_argument("--time-step", type=float, default=None,
                    help="plant time step [s]; default continuous (discrete for hinge lying)")
     s.add_argument("--no-damping", action="store_true",

@@ -97,3 +97,19 @@ def test_sweep_jump_threshold_json():
                          "--json").stdout)
     assert abs(out["relative_difference"]) < 0.05
     assert out["threshold_rpm"] == pytest.approx(out["eq23_threshold_rpm"], rel=0.05)
+
+
+def test_analyze_closed_loop_of_shipped_scenario_and_a_destabilized_one(tmp_path):
+    out = json.loads(run("analyze", "diagrams/cube1d_edge_lqr.yaml", "--closed-loop", "--json").stdout)
+    assert out["stable"] is True
+    # strictly stable but for the wheel angle, which nothing feeds back (a pure integrator)
+    assert sum(abs(re) < 1e-9 for re, im in out["closed_loop_eigenvalues"]) == len(out["marginal_modes"]) == 1
+    assert max(re for re, im in out["closed_loop_eigenvalues"]) < 1e-9
+    bad = tmp_path / "bad.yaml"
+    # an angle gain below m g l (0.85 N m/rad) cannot hold the cube up
+    bad.write_text("robot: cube1d\nplant: {pivot: hinge}\ncontroller:\n  type: pid\n"
+                   "  pid: {angle: {kp: 0.5, ki: 0.0, kd: 0.3}, wheel: {kp: 0.0, ki: 0.0, kd: 0.0}}\n"
+                   "initial: {equilibrium: upright}\n")
+    proc = run("analyze", str(bad), "--closed-loop", "--json", check=False)
+    assert proc.returncode == 0
+    assert json.loads(proc.stdout)["stable"] is False
