@@ -681,7 +681,7 @@ class _TickMap:
         self.wheel_v = [nq + j.velocity_start() for j in mcube.wheel_joints]
         self.channel_names = [j.name() for j in mcube.wheel_joints]
         self.ctx = controller.CreateDefaultContext()
-        start = float(getattr(controller, "_start", 0.0))
+        start = float(getattr(controller, "start", 0.0))  # ticks before it do nothing
         self.ctx.SetTime(max(0.0, start))
         if controller.HasInputPort("enable"):
             controller.GetInputPort("enable").FixValue(self.ctx, [1.0])

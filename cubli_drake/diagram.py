@@ -142,7 +142,7 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
         yaw = (SinusoidalYaw(amplitude=math.radians(c.yaw_amplitude_deg), frequency=c.yaw_frequency_hz)
                if c.yaw_amplitude_deg != 0 else None)
         return cls(spec, zeta=c.zeta, omega_n=c.omega_n or None, alpha=c.alpha, period=c.period,
-                   torque_limit=limit, fall_limit=fall, yaw_reference=yaw)
+                   torque_limit=limit, fall_limit=fall, yaw_reference=yaw, start=c.start)
     raise ValueError(f"controller.type: {c.type!r}")
 
 
@@ -159,6 +159,9 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
     cube = add_cube_plant(b, spec, s.plant)
     plant = cube.plant
     controller = _controller(s, cube)
+    if controller is not None:
+        controller.set_name(f"controller_{s.controller.type}")
+        b.AddSystem(controller)
     ports: Dict[str, object] = {"plant_state": plant.get_state_output_port()}
 
     truth = b.AddSystem(TrueState(cube))
@@ -192,8 +195,6 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
 
     brake = supervisor = None
     if controller is not None:
-        controller.set_name(f"controller_{s.controller.type}")
-        b.AddSystem(controller)
         for p in STATE_PORTS:
             b.Connect(sources[p], controller.GetInputPort(p))
         command = controller.GetOutputPort("torque")

@@ -146,3 +146,26 @@ def test_every_shipped_scenario_loads():
     for f in files:
         s = load_scenario(f)
         assert s.name == f.stem
+
+
+def test_cubli_usp_exp1_with_noise_and_the_complementary_filter():
+    """Paper 003 Exp. 1 through the one-IMU complementary filter with MPU-6050-class
+    noise: released 10 deg off the corner, it settles (|omega| < 0.05 rad/s) in under
+    1 s and the wheel speeds decay (below 5 % of their peak) in under 6 s."""
+    from cubli_drake.diagram import build_scenario_diagram
+
+    s = load_scenario(diagrams_dir() / "cubli_usp_corner_fl.yaml")
+    r = simulate(s)
+    assert s.estimator == "complementary" and s.sensors.noise
+    release = s.initial.hold_until
+    cube = build_scenario_diagram(s).cube
+    nq, vs = cube.plant.num_positions(), cube.pivot_joint.velocity_start()
+    w = np.linalg.norm(r.states[nq + vs: nq + vs + 3], axis=0)
+    after = r.times > release
+    moving = r.times[after & (w > 0.05)]
+    assert moving.max() - release < 1.0
+    wheels = np.max(np.abs(r.wheel_speed), axis=0)
+    peak = wheels[after].max()
+    spinning = r.times[after & (wheels > 0.05 * peak)]
+    assert peak > 50.0 and spinning.max() - release < 6.0
+    assert r.summary()["balanced"]

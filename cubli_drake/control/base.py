@@ -68,6 +68,10 @@ class DiscreteController(LeafSystem):
         return self._period
 
     @property
+    def start(self) -> float:
+        return self._start
+
+    @property
     def num_wheels(self) -> int:
         return self._n
 

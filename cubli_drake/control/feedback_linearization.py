@@ -344,6 +344,7 @@ class CornerAttitudeController(LeafSystem):
         friction_compensation: bool = True,
         fall_limit: float = FALL_LIMIT,
         gravity: float = GRAVITY,
+        start: float = 0.0,
     ):
         super().__init__()
         spec = load_robot(robot)
@@ -363,6 +364,10 @@ class CornerAttitudeController(LeafSystem):
         if not (0.0 < lim <= math.pi):
             raise ValueError(f"fall_limit: {fall_limit!r} must be in (0, pi] rad")
         self.fall_limit = lim
+        if not (isinstance(start, (int, float)) and math.isfinite(start) and start >= 0):
+            raise ValueError(f"start: {start!r} must be >= 0 s")
+        # Before ``start`` the output is zero and nothing latches (an estimator's start-up).
+        self.start = float(start)
         if isinstance(reference, str):
             if reference != "corner":
                 raise ValueError(f"reference: {reference!r} must be 'corner' or a quaternion")
@@ -429,6 +434,8 @@ class CornerAttitudeController(LeafSystem):
     # ------------------------------------------------------------------ the tick
 
     def _update(self, context, discrete_state):
+        if context.get_time() < self.start - 1e-12:
+            return
         q = np.asarray(self.get_input_port(0).Eval(context), float)
         w = np.asarray(self.get_input_port(1).Eval(context), float)
         th_w = np.asarray(self.get_input_port(2).Eval(context), float)
