@@ -88,6 +88,29 @@ def tilt_error(q_est: np.ndarray, R_WB_true: np.ndarray) -> float:
 # --------------------------------------------------------------------- fusion core
 
 
+def _fusion_step(q, integral, bias, up, omega, kp, ki, T):
+    """One Mahony step in plain float arithmetic (it runs at 200 Hz per estimator; numpy's
+    per-call overhead on 3-vectors was most of its cost).  Returns (q, integral)."""
+    w0, x0, y0, z0 = q
+    # estimated up in the body frame: the third row of R_WB
+    vx, vy, vz = 2 * (x0 * z0 - w0 * y0), 2 * (y0 * z0 + w0 * x0), 1 - 2 * (x0 * x0 + y0 * y0)
+    n = math.sqrt(up[0] * up[0] + up[1] * up[1] + up[2] * up[2])
+    ax, ay, az = up[0] / n, up[1] / n, up[2] / n
+    ex, ey, ez = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx  # a x v
+    ix, iy, iz = integral[0] + ex * T, integral[1] + ey * T, integral[2] + ez * T
+    wx = omega[0] - bias[0] + kp * ex + ki * ix
+    wy = omega[1] - bias[1] + kp * ey + ki * iy
+    wz = omega[2] - bias[2] + kp * ez + ki * iz
+    # Paper 000 eqs. (9)-(10): q + T/2 q (x) (0, w), then renormalize.
+    h = 0.5 * T
+    w1 = w0 + h * (-x0 * wx - y0 * wy - z0 * wz)
+    x1 = x0 + h * (w0 * wx + y0 * wz - z0 * wy)
+    y1 = y0 + h * (w0 * wy + z0 * wx - x0 * wz)
+    z1 = z0 + h * (w0 * wz + x0 * wy - y0 * wx)
+    m = math.sqrt(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1)
+    return (w1 / m, x1 / m, y1 / m, z1 / m), (ix, iy, iz)
+
+
 class TiltFusion(LeafSystem):
     """Gyro integration with a PI pull toward a measured "up"; subclasses measure "up".
 
@@ -184,14 +207,8 @@ class TiltFusion(LeafSystem):
                 x[self._Q] = quat_from_up(up)
                 discrete_state.set_value(self._x, x)
                 return
-        q = x[self._Q]
-        v = quat_to_rotation(q).T @ E_Z  # estimated up, body frame
-        e = np.cross(up / np.linalg.norm(up), v)
-        x[self._I] += e * self._T
-        w = omega - x[self._B] + self._kp * e + self._ki * x[self._I]
-        # Paper 000 eqs. (9)-(10): first-order update, then renormalize.
-        q = q + 0.5 * self._T * quat_multiply(q, np.concatenate([[0.0], w]))
-        x[self._Q] = q / np.linalg.norm(q)
+        x[self._Q], x[self._I] = _fusion_step(
+            x[self._Q], x[self._I], x[self._B], up, omega, self._kp, self._ki, self._T)
         discrete_state.set_value(self._x, x)
 
 
