@@ -124,6 +124,9 @@ def cmd_simulate(args) -> int:
                             tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
                             torque_Nm=result.torque, plant_state=result.states)
         (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
+        from .viz import plot_response
+
+        plot_response(result, out / f"{scenario.name}.png", title=scenario.description)
         if meshcat is not None:
             _write_recording(meshcat, out / f"{scenario.name}.html")
         print(f"[simulate] logs written to {out}", file=sys.stderr)

@@ -82,6 +82,7 @@ def test_simulate_json_keys_and_logs(tmp_path):
     assert out["balanced"]
     import numpy as np
 
+    assert (tmp_path / "cube1d_edge_lqr.png").read_bytes()[:4] == b"\x89PNG"
     logs = np.load(tmp_path / "cube1d_edge_lqr_logs.npz")
     assert logs["tilt_rad"].shape == logs["time_s"].shape
     assert abs(np.degrees(logs["tilt_rad"][0]) - 5.0) < 0.1
