@@ -128,3 +128,17 @@ def test_cubli_eth_jumps_from_face_to_edge_on_the_ground():
     assert abs(physics.lowest_point_height(cube, ctx)) < 1e-3
     X = physics.body_pose(cube, ctx)
     assert np.linalg.norm(X.translation()[:2]) < 0.02  # m: where it started, within 2 cm
+
+
+def test_cubli_eth_edge_to_corner_window():
+    """Paper 001 Fig. 2b, attempted (cubli_drake.edge_to_corner): braking wheels 2 and 3
+    together from the edge reaches the corner and the corner LQR catches it within a
+    window of wheel speeds; too slow falls back to the edge, too fast tips to a face."""
+    from cubli_drake.edge_to_corner import edge_to_corner
+
+    ok = edge_to_corner(210.0, duration=3.0)
+    assert ok.caught and ok.closest_deg < 1.0, ok
+    slow = edge_to_corner(170.0, duration=2.0)
+    assert not slow.caught and slow.final_tilt_deg == pytest.approx(35.26, abs=0.5)  # back on the edge
+    fast = edge_to_corner(260.0, duration=2.0)
+    assert not fast.caught and fast.final_tilt_deg == pytest.approx(54.74, abs=0.5)  # on a face
