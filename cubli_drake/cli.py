@@ -5,6 +5,7 @@
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -138,6 +139,30 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_sysid(args) -> int:
+    """Paper 001 section IV on the scenario's edge-balancing loop (cubli_drake.sysid)."""
+    from .sysid import run_sysid
+
+    kwargs = dict(realizations=2, periods=3) if args.quick else {}
+    result = run_sysid(args.scenario, workers=args.processes or os.cpu_count() or 1,
+                       progress=not args.json, **kwargs)
+    out = result.summary()
+    if args.out:
+        from .sysid import plot_bode
+
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        out["figure"] = str(plot_bode(result, Path(args.out) / "sysid_bode.png"))
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"identified on {args.scenario} (SNR {out['snr_db']}):")
+    for name, p in out["parameters"].items():
+        tag = " (fixed: sets the scale)" if p.get("fixed") else f"  error {100 * p['rel_error']:+.2f} %"
+        print(f"  {name:<8} {p['identified']:.6g} (plant {p['true']:.6g}){tag}")
+    print(f"  residual white: {out['residual_white']}")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from .sweep import RPM, jump_threshold
 
@@ -259,6 +284,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress on stderr")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("sysid", help="multisine identification of the edge model (paper 001 IV)")
+    s.add_argument("scenario", help="an edge-balancing scenario, e.g. diagrams/cubli_eth_edge_sysid.yaml")
+    s.add_argument("--quick", action="store_true", help="2 realizations x 3 periods instead of 4 x 7")
+    s.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+    s.add_argument("--out", default=None, help="folder for the Bode figure")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_sysid)
 
     s = sub.add_parser("sweep", help="parameter sweeps (jump-threshold)")
     s.add_argument("what", choices=["jump-threshold"])

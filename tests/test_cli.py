@@ -114,3 +114,12 @@ def test_analyze_closed_loop_of_shipped_scenario_and_a_destabilized_one(tmp_path
     proc = run("analyze", str(bad), "--closed-loop", "--json", check=False)
     assert proc.returncode == 0
     assert json.loads(proc.stdout)["stable"] is False
+
+
+def test_sysid_cli_quick(tmp_path):
+    out = json.loads(run("sysid", "diagrams/cubli_eth_edge_sysid.yaml", "--quick", "--json",
+                         "--out", str(tmp_path)).stdout)
+    for name, p in out["parameters"].items():
+        if not p["fixed"]:
+            assert abs(p["identified"] / p["true"] - 1) < 0.05, (name, p)
+    assert (tmp_path / "sysid_bode.png").exists()
