@@ -1,0 +1,241 @@
+"""Shared helpers of the benchmark scripts: import path, machine facts, statistics, tables.
+
+Every script prints a table by default and one JSON object on stdout with ``--json``
+(progress goes to stderr either way).  Nothing here asserts a time: benchmarks print
+figures, the targets of issue #8 are compared in ``run.py`` and printed as pass/miss.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence
+
+BENCH_DIR = Path(__file__).resolve().parent
+REPO = BENCH_DIR.parent
+if str(REPO) not in sys.path:  # run from a checkout without installing the package
+    sys.path.insert(0, str(REPO))
+DIAGRAMS = REPO / "diagrams"
+
+
+def log(*args) -> None:
+    print(*args, file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------- machine
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _meminfo_gib() -> Optional[float]:
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                return round(int(line.split()[1]) / 2 ** 20, 1)
+    except OSError:
+        pass
+    return None
+
+
+def _version(dist: str) -> Optional[str]:
+    try:
+        from importlib.metadata import version
+
+        return version(dist)
+    except Exception:
+        return None
+
+
+def _git() -> Dict[str, object]:
+    def run(*cmd):
+        return subprocess.run(["git", "-C", str(REPO), *cmd], capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+
+    try:
+        return {"commit": run("rev-parse", "--short", "HEAD") or None,
+                "dirty": bool(run("status", "--porcelain", "--untracked-files=no"))}
+    except Exception:
+        return {"commit": None, "dirty": None}
+
+
+def machine_info() -> Dict[str, object]:
+    """CPU model, cores, memory, Python and Drake versions, date, git commit."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        usable = os.cpu_count()
+    drake = _version("drake")
+    if drake is None:
+        try:
+            import pydrake
+
+            drake = getattr(pydrake, "__version__", None)
+        except Exception:
+            drake = None
+    return {
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "usable_cores": usable,
+        "memory_gib": _meminfo_gib(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "python_executable": sys.executable,
+        "drake": drake,
+        "numpy": _version("numpy"),
+        "scipy": _version("scipy"),
+        "git": _git(),
+        "load_average": [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None,
+    }
+
+
+# -------------------------------------------------------------------------- statistics
+
+
+def spread(values: Sequence[float]) -> Dict[str, object]:
+    """Median of repeated measurements, min, max and (max - min) / median in percent."""
+    v = [float(x) for x in values]
+    if not v:
+        return {"median": None, "min": None, "max": None, "spread_pct": None, "runs": []}
+    med = statistics.median(v)
+    return {
+        "median": med,
+        "min": min(v),
+        "max": max(v),
+        "spread_pct": 100.0 * (max(v) - min(v)) / med if med > 0 else None,
+        "runs": v,
+    }
+
+
+def ratio(a: Optional[float], b: Optional[float]) -> Optional[float]:
+    if a is None or b is None or b == 0 or not math.isfinite(a) or not math.isfinite(b):
+        return None
+    return a / b
+
+
+# ------------------------------------------------------------------------------ output
+
+
+def fmt(x, digits: int = 1, width: int = 0) -> str:
+    if x is None:
+        s = "-"
+    elif isinstance(x, bool):
+        s = "yes" if x else "no"
+    elif isinstance(x, (int, float)):
+        s = f"{x:.{digits}f}"
+    else:
+        s = str(x)
+    return s.rjust(width) if width else s
+
+
+def table(headers: Sequence[str], rows: Iterable[Sequence[object]], file=None) -> None:
+    """A plain fixed-width table; the first column left-aligned, the rest right-aligned."""
+    file = file or sys.stdout
+    rows = [[str(c) for c in r] for r in rows]
+    widths = [len(h) for h in headers]
+    for r in rows:
+        for i, c in enumerate(r):
+            widths[i] = max(widths[i], len(c))
+
+    def line(cells):
+        return "  ".join(c.ljust(widths[0]) if i == 0 else c.rjust(widths[i])
+                         for i, c in enumerate(cells))
+
+    print(line(headers), file=file)
+    print("  ".join("-" * w for w in widths), file=file)
+    for r in rows:
+        print(line(r), file=file)
+
+
+def emit(result: dict, as_json: bool, print_table, out: Optional[str] = None) -> None:
+    """JSON on stdout (``--json``) or the table; ``out`` also writes the JSON to a file."""
+    text = json.dumps(result, indent=2, default=_jsonable)
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text + "\n")
+    if as_json:
+        print(text)
+    else:
+        print_table(result)
+
+
+def _jsonable(x):
+    try:
+        import numpy as np
+
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(x)
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def scenario_paths(only: Optional[List[str]] = None) -> List[Path]:
+    """The shipped scenario files, sorted; ``only`` keeps names containing any of the words."""
+    paths = sorted(DIAGRAMS.glob("*.yaml"))
+    if only:
+        paths = [p for p in paths if any(w in p.stem for w in only)]
+    return paths
+
+
+def load(path_or_name: str):
+    """A scenario by file path or by the stem of a shipped file."""
+    from cubli_drake.scenario import load_scenario
+
+    p = Path(path_or_name)
+    if not p.exists():
+        p = DIAGRAMS / (path_or_name if path_or_name.endswith(".yaml") else path_or_name + ".yaml")
+    return load_scenario(p)
+
+
+# Benchmark-only variants of shipped scenarios for the targets of issue #8 that no shipped
+# file covers yet.  name -> (base file stem, changes, why)
+SYNTHESIZED = {
+    "cubli_usp_corner_fl_free": (
+        "cubli_usp_corner_fl",
+        {"plant.pivot": "free", "duration": 10.0, "initial.hold_until": 0.0,
+         "estimator": "true_state", "controller.start": 0.0},
+        "issue #8 target 'cubli_usp corner balance on free contact, 10 s': "
+        "cubli_usp_corner_fl.yaml on plant.pivot = free for 10 s; no hand hold (the free "
+        "pivot has none), so no estimator start-up window either: true state, controller "
+        "on from t = 0",
+    ),
+}
+
+
+def synthesized_scenario(name: str):
+    base, changes, _ = SYNTHESIZED[name]
+    s = load(base)
+    for key, value in changes.items():
+        if key in ("initial.hold_until", "controller.start") and not hasattr(
+                getattr(s, key.split(".")[0]), key.split(".")[1]):
+            continue
+        obj = s
+        *parents, attr = key.split(".")
+        for p in parents:
+            obj = getattr(obj, p)
+        setattr(obj, attr, value)
+    s.name = name
+    s.source = f"{base}.yaml + {changes}"
+    s.validate()
+    return s

@@ -1,0 +1,432 @@
+"""What the parts of a scenario diagram cost per plant step: small controlled experiments.
+
+Each experiment builds a small diagram from the package's own pieces and Drake
+primitives, runs it at the scenarios' 1 ms plant step, and reports microseconds per plant
+step (median of ``--repeats``).  They back the profiler's reading with numbers that do not
+depend on cProfile's overhead:
+
+- ``framework``: the bare plant (cubli_usp on the ball pivot) with 50 extra unconnected
+  leaf systems (C++ ``ConstantVectorSource``, and empty Python ``LeafSystem``s): what
+  each system in a diagram costs the simulator on every step, even when it does nothing.
+- ``applied_force``: a time-dependent source on the plant's applied generalized force
+  port, evaluated on every plant step: the package's Python ``DisturbanceTorque`` (an
+  empty window list and one window) against Drake's C++ ``TrajectorySource`` of a
+  zero-order-hold ``PiecewisePolynomial`` with the same pulse.
+- ``motor``: the robot's motor model (``control.motor.make_motor``: Gains, Adders,
+  Saturations and, for cubli_usp, the friction ``SymbolicVectorSystem``) between a zero
+  command and the plant, against a zero actuation source.
+- ``controller``: cube1d balancing on its edge (5 deg, LQR at 5 ms): the package's
+  Python ``LqrController`` fed by ``TrueState`` against the same gain in C++
+  (``ZeroOrderHold`` on the plant state -> ``AffineSystem`` u = -K (x - x0) ->
+  ``Saturation``), both through the motor model, no loggers.
+- ``plant_contact``: the bare plant resting on its constraints (the hinge's joint limit,
+  the ground) against the same plant away from them, for each discrete contact
+  approximation Drake offers: what the plant itself costs in the jump and free-contact
+  scenarios.
+- ``numpy``: microseconds per call of small-vector numpy calls the controllers and
+  estimators make at every tick, against plain-Python equivalents.
+
+    python benchmarks/overhead_breakdown.py [--json] [--quick] [--repeats N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import timeit
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+import _common as C
+
+
+def _time_sim(build: Callable, duration: float, setup: Optional[Callable] = None) -> Dict[str, object]:
+    """us per 1 ms plant step of the diagram ``build()`` returns: (diagram, cube, extra)."""
+    from pydrake.systems.analysis import Simulator
+
+    from cubli_drake.plant import set_equilibrium
+
+    diagram, cube, extra = build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    pc = cube.plant.GetMyMutableContextFromRoot(context)
+    eq = "upright" if cube.config.pivot == "hinge" else "corner"
+    set_equilibrium(cube, pc, eq)
+    if setup:
+        setup(diagram, cube, context, extra)
+    t0, c0 = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(duration)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    h = cube.plant.time_step()
+    return {"us_per_step": wall / (duration / h) * 1e6, "cpu_fraction": cpu / wall,
+            "context": context, "cube": cube, "systems": len(diagram.GetSystems())}
+
+
+def _compare(builds: Dict[str, Callable], duration: float, repeats: int,
+             setup: Optional[Callable] = None) -> Dict[str, Dict[str, object]]:
+    """``_time_sim`` of every variant, interleaved repeat by repeat (host noise hits all
+    variants alike); per variant the spread of us/step and the last run."""
+    runs: Dict[str, list] = {k: [] for k in builds}
+    for _ in range(repeats):
+        for k, b in builds.items():
+            runs[k].append(_time_sim(b, duration, setup))
+    out = {}
+    for k, rs in runs.items():
+        st = C.spread([r["us_per_step"] for r in rs])
+        st["cpu_fraction_min"] = min(r["cpu_fraction"] for r in rs)
+        st["last"] = rs[-1]
+        out[k] = st
+    return out
+
+
+def _plant(robot: str, pivot: str):
+    from pydrake.systems.framework import DiagramBuilder
+
+    from cubli_drake.plant import PlantConfig, add_cube_plant
+
+    b = DiagramBuilder()
+    cube = add_cube_plant(b, robot, PlantConfig(pivot=pivot, time_step=1e-3))
+    return b, cube
+
+
+def _zero_actuation(b, cube):
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    src = b.AddSystem(ConstantVectorSource(np.zeros(cube.plant.num_actuators())))
+    b.Connect(src.get_output_port(), cube.plant.get_actuation_input_port())
+
+
+def _strip(st: Dict[str, object]) -> Dict[str, object]:
+    return {k: v for k, v in st.items() if k != "last"}
+
+
+# ------------------------------------------------------------------------- experiments
+
+
+def exp_framework(duration: float, repeats: int) -> Dict[str, object]:
+    from pydrake.systems.framework import LeafSystem
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    def build(extra: str, k: int = 50):
+        def f():
+            b, cube = _plant("cubli_usp", "ball")
+            _zero_actuation(b, cube)
+            for _ in range(k if extra else 0):
+                b.AddSystem(ConstantVectorSource(np.zeros(3)) if extra == "cpp" else LeafSystem())
+            return b.Build(), cube, None
+        return f
+
+    r = _compare({"": build(""), "cpp": build("cpp"), "python": build("python")}, duration, repeats)
+    base, cpp, py = r[""], r["cpp"], r["python"]
+    return {
+        "bare_us_per_step": _strip(base),
+        "plus_50_cpp_systems_us_per_step": _strip(cpp),
+        "plus_50_python_systems_us_per_step": _strip(py),
+        "us_per_system_per_step_cpp": (cpp["median"] - base["median"]) / 50,
+        "us_per_system_per_step_python": (py["median"] - base["median"]) / 50,
+    }
+
+
+def exp_applied_force(duration: float, repeats: int) -> Dict[str, object]:
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from cubli_drake.diagram import DisturbanceTorque
+    from cubli_drake.scenario import Disturbance
+
+    pulse = Disturbance(start=1.0, duration=0.2, torque=[0.2, 0.2, 0.0], applied_to="motors")
+
+    def build(kind: str):
+        def f():
+            b, cube = _plant("cubli_usp", "ball")
+            _zero_actuation(b, cube)
+            port = cube.plant.get_applied_generalized_force_input_port()
+            nv = cube.plant.num_velocities()
+            if kind == "python_empty":
+                src = b.AddSystem(DisturbanceTorque(cube, []))
+            elif kind == "python_pulse":
+                src = b.AddSystem(DisturbanceTorque(cube, [pulse]))
+            elif kind == "cpp_pulse":
+                f_on = np.zeros(nv)
+                for j, tau in zip(cube.wheel_joints, pulse.torque):
+                    f_on[j.velocity_start()] += tau
+                t = [0.0, pulse.start, pulse.start + pulse.duration, 1e6]
+                vals = np.column_stack([np.zeros(nv), f_on, np.zeros(nv), np.zeros(nv)])
+                src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(t, vals)))
+            else:
+                src = None
+            if src is not None:
+                b.Connect(src.get_output_port(), port)
+            return b.Build(), cube, None
+        return f
+
+    kinds = ("none", "python_empty", "python_pulse", "cpp_pulse")
+    out = {k: _strip(v) for k, v in _compare({k: build(k) for k in kinds}, duration, repeats).items()}
+    base = out["none"]["median"]
+    return {"us_per_step": out,
+            "python_cost_us_per_step": out["python_pulse"]["median"] - base,
+            "cpp_cost_us_per_step": out["cpp_pulse"]["median"] - base}
+
+
+def exp_motor(duration: float, repeats: int) -> Dict[str, object]:
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from cubli_drake.control.motor import make_motor
+
+    out = {}
+    for robot, pivot in (("cube1d", "hinge"), ("cubli_usp", "ball"), ("cubli_eth", "ball")):
+        def build(with_motor: bool):
+            def f():
+                b, cube = _plant(robot, pivot)
+                if with_motor:
+                    m = make_motor(b, cube)
+                    src = b.AddSystem(ConstantVectorSource(np.zeros(len(cube.wheel_joints))))
+                    b.Connect(src.get_output_port(), m.command)
+                else:
+                    _zero_actuation(b, cube)
+                return b.Build(), cube, None
+            return f
+
+        r = _compare({"bare": build(False), "motor": build(True)}, duration, repeats)
+        base, motor = r["bare"], r["motor"]
+        names = []
+        try:
+            from cubli_drake.robots import load_robot
+
+            spec = load_robot(robot)
+            names = [f"{spec.motor.model} model",
+                     "friction SymbolicVectorSystem" if (spec.wheel_friction.coulomb or spec.wheel_friction.drag)
+                     else "no Coulomb/drag friction"]
+        except Exception:
+            pass
+        out[f"{robot}/{pivot}"] = {"bare_us_per_step": _strip(base), "motor_us_per_step": _strip(motor),
+                                   "motor_cost_us_per_step": motor["median"] - base["median"],
+                                   "motor": names}
+    return out
+
+
+def exp_controller(duration: float, repeats: int) -> Dict[str, object]:
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import AffineSystem, Saturation, ZeroOrderHold
+
+    from cubli_drake.control.lqr import LqrController, design_lqr
+    from cubli_drake.control.motor import make_motor
+    from cubli_drake.plant import PlantConfig, add_cube_plant
+    from cubli_drake.robots import load_robot
+    from cubli_drake.true_state import TrueState
+
+    robot, period, tilt = "cube1d", 0.005, math.radians(5.0)
+    design = design_lqr(robot, "hinge", "upright", period=period)
+    limit = load_robot(robot).motor.torque_limit or math.inf
+
+    def build(kind: str):
+        def f():
+            b = DiagramBuilder()
+            cube = add_cube_plant(b, robot, PlantConfig(pivot="hinge", time_step=1e-3))
+            plant = cube.plant
+            motor = make_motor(b, cube)
+            if kind == "python":
+                truth = b.AddSystem(TrueState(cube))
+                b.Connect(plant.get_state_output_port(), truth.get_input_port())
+                ctrl = b.AddSystem(LqrController(design, period=period, torque_limit=limit))
+                for p in ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed"):
+                    b.Connect(truth.GetOutputPort(p), ctrl.GetInputPort(p))
+                b.Connect(ctrl.GetOutputPort("torque"), motor.command)
+            else:
+                names = list(plant.GetStateNames(False))
+                if names != list(design.state_names):
+                    raise RuntimeError(f"state order differs: {names} vs {design.state_names}")
+                nx = plant.num_multibody_states()
+                K = np.asarray(design.K)[:, :nx]
+                zoh = b.AddSystem(ZeroOrderHold(period, nx))
+                law = b.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, nx)), np.zeros(0),
+                                               np.zeros((K.shape[0], 0)), -K, K @ design.x0))
+                n = K.shape[0]
+                lim = limit if math.isfinite(limit) else 1e9
+                sat = b.AddSystem(Saturation(-lim * np.ones(n), lim * np.ones(n)))
+                b.Connect(plant.get_state_output_port(), zoh.get_input_port())
+                b.Connect(zoh.get_output_port(), law.get_input_port())
+                b.Connect(law.get_output_port(), sat.get_input_port())
+                b.Connect(sat.get_output_port(), motor.command)
+            return b.Build(), cube, None
+        return f
+
+    def tilt_it(diagram, cube, context, extra):
+        pc = cube.plant.GetMyMutableContextFromRoot(context)
+        cube.pivot_joint.set_angle(pc, cube.pivot_joint.get_angle(pc) + tilt)
+
+    out = {}
+    r = _compare({"python": build("python"), "cpp": build("cpp"),
+                  "bare": lambda: _plain_hinge(robot)}, duration, repeats, setup=tilt_it)
+    for kind in ("python", "cpp"):
+        last = r[kind]["last"]
+        pc = last["cube"].plant.GetMyContextFromRoot(last["context"])
+        final = abs(math.degrees(last["cube"].pivot_joint.get_angle(pc)))
+        out[kind] = dict(_strip(r[kind]), final_tilt_deg=final)
+    base = r["bare"]
+    return {"robot": robot, "period_s": period, "initial_tilt_deg": 5.0, "duration_s": duration,
+            "python_lqr_us_per_step": out["python"], "cpp_lqr_us_per_step": out["cpp"],
+            "bare_plant_us_per_step (falls onto the floor)": _strip(base),
+            "python_over_cpp": C.ratio(out["python"]["median"], out["cpp"]["median"])}
+
+
+def _plain_hinge(robot):
+    b, cube = _plant(robot, "hinge")
+    _zero_actuation(b, cube)
+    return b.Build(), cube, None
+
+
+def exp_plant_contact(duration: float, repeats: int) -> Dict[str, object]:
+    """The bare plant at rest on its constraints, per discrete contact approximation:
+    cube1d lying on the hinge's joint limit (the floor), cubli_usp lying on a face on the
+    ground (free pivot, four corner spheres in contact), against the same plants away
+    from their constraints (hinge upright, ball pivot corner)."""
+    from pydrake.systems.analysis import Simulator
+
+    from cubli_drake.plant import PlantConfig, build_cube_diagram, set_equilibrium
+
+    cases = [("cube1d", "hinge", "upright"), ("cube1d", "hinge", "lying"),
+             ("cubli_usp", "ball", "corner"), ("cubli_usp", "free", "lying")]
+    approximations = ["sap", "lagged", "similar"]
+    try:
+        from pydrake.multibody.plant import DiscreteContactApproximation
+
+        if hasattr(DiscreteContactApproximation, "kTamsi"):
+            approximations.append("tamsi")
+    except ImportError:
+        pass
+    out: Dict[str, object] = {}
+    for robot, pivot, eq in cases:
+        row = {}
+        for approx in approximations:
+            walls = []
+            try:
+                for _ in range(repeats):
+                    diagram, cube = build_cube_diagram(robot, PlantConfig(
+                        pivot=pivot, time_step=1e-3, discrete_contact_approximation=approx))
+                    sim = Simulator(diagram)
+                    ctx = sim.get_mutable_context()
+                    diagram.get_input_port(0).FixValue(ctx, np.zeros(cube.plant.num_actuators()))
+                    set_equilibrium(cube, cube.plant.GetMyMutableContextFromRoot(ctx), eq)
+                    t0 = time.perf_counter()
+                    sim.AdvanceTo(duration)
+                    walls.append((time.perf_counter() - t0) / (duration / 1e-3) * 1e6)
+                row[approx] = C.spread(walls)["median"]
+            except Exception as e:
+                row[approx] = None
+                row[f"{approx}_error"] = f"{type(e).__name__}: {str(e)[:120]}"
+        out[f"{robot}/{pivot}/{eq}"] = row
+    return {"us_per_step": out, "approximations": approximations, "duration_s": duration}
+
+
+def exp_numpy(number: int) -> Dict[str, object]:
+    a, b = np.array([0.1, -0.2, 0.97]), np.array([0.3, 0.2, -0.1])
+    q = np.array([0.9, 0.1, -0.2, 0.3])
+    M = np.eye(3)
+
+    def cross3(u, v):
+        return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+    cases = {
+        "np.cross(a, b)": lambda: np.cross(a, b),
+        "cross3(a, b) (hand-written)": lambda: cross3(a, b),
+        "np.linalg.norm(q)": lambda: np.linalg.norm(q),
+        "math.sqrt(q @ q)": lambda: math.sqrt(q @ q),
+        "np.clip(a, -1, 1)": lambda: np.clip(a, -1.0, 1.0),
+        "np.minimum(np.maximum(a, -1), 1)": lambda: np.minimum(np.maximum(a, -1.0), 1.0),
+        "np.all(np.isfinite(a))": lambda: np.all(np.isfinite(a)),
+        "math.isfinite(a.sum())": lambda: math.isfinite(a.sum()),
+        "np.mean(np.column_stack([a, b, a]), axis=1)": lambda: np.mean(np.column_stack([a, b, a]), axis=1),
+        "(a + b + a) / 3": lambda: (a + b + a) / 3.0,
+        "M @ a": lambda: M @ a,
+    }
+    return {k: timeit.timeit(f, number=number) / number * 1e6 for k, f in cases.items()}
+
+
+def run(quick: bool = False, repeats: Optional[int] = None) -> Dict[str, object]:
+    repeats = repeats or (3 if quick else 5)
+    duration = 3.0 if quick else 10.0  # s simulated; a bare step is ~15 us, so this is cheap
+    t0 = time.perf_counter()
+    out: Dict[str, object] = {"machine": C.machine_info(), "quick": quick, "repeats": repeats,
+                              "duration_s": duration}
+    for name, fn in (("framework", lambda: exp_framework(duration, repeats)),
+                     ("applied_force", lambda: exp_applied_force(duration, repeats)),
+                     ("motor", lambda: exp_motor(duration, repeats)),
+                     ("controller", lambda: exp_controller(3.0 if quick else 6.0, repeats)),
+                     ("plant_contact", lambda: exp_plant_contact(1.0 if quick else 3.0, repeats)),
+                     ("numpy_us_per_call", lambda: exp_numpy(2000 if quick else 20000))):
+        t = time.perf_counter()
+        try:
+            out[name] = fn()
+        except Exception as e:
+            out[name] = {"error": f"{type(e).__name__}: {e}"}
+        C.log(f"[overhead_breakdown] {name} ({time.perf_counter() - t:.1f} s)")
+    out["benchmark_wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def print_table(r: dict, file=None) -> None:
+    m = r["machine"]
+    print(f"Overhead breakdown (us per 1 ms plant step, median of {r['repeats']}; python "
+          f"{m['python']}, drake {m['drake']})", file=file)
+    rows = []
+    f = r.get("framework", {})
+    if "error" not in f:
+        rows += [["bare plant cubli_usp/ball", C.fmt(f["bare_us_per_step"]["median"]), ""],
+                 ["+ 50 idle C++ systems", C.fmt(f["plus_50_cpp_systems_us_per_step"]["median"]),
+                  f"{f['us_per_system_per_step_cpp']:.2f} us per system per step"],
+                 ["+ 50 idle Python systems", C.fmt(f["plus_50_python_systems_us_per_step"]["median"]),
+                  f"{f['us_per_system_per_step_python']:.2f} us per system per step"]]
+    a = r.get("applied_force", {})
+    if "error" not in a:
+        u = a["us_per_step"]
+        rows += [["applied force: none", C.fmt(u["none"]["median"]), ""],
+                 ["  Python DisturbanceTorque, no window", C.fmt(u["python_empty"]["median"]), ""],
+                 ["  Python DisturbanceTorque, one pulse", C.fmt(u["python_pulse"]["median"]),
+                  f"+{a['python_cost_us_per_step']:.1f} us/step"],
+                 ["  C++ TrajectorySource (ZOH), same pulse", C.fmt(u["cpp_pulse"]["median"]),
+                  f"+{a['cpp_cost_us_per_step']:.1f} us/step"]]
+    for key, v in (r.get("motor") or {}).items():
+        if key == "error":
+            rows.append(["motor", "ERROR", v])
+            continue
+        rows.append([f"motor model {key}", C.fmt(v["motor_us_per_step"]["median"]),
+                     f"bare {v['bare_us_per_step']['median']:.1f}; +{v['motor_cost_us_per_step']:.1f} us/step "
+                     f"({', '.join(v['motor'])})"])
+    c = r.get("controller", {})
+    if "error" not in c:
+        rows += [["cube1d edge LQR, Python controller + TrueState", C.fmt(c["python_lqr_us_per_step"]["median"]),
+                  f"final tilt {c['python_lqr_us_per_step']['final_tilt_deg']:.3f} deg"],
+                 ["cube1d edge LQR, C++ ZOH + AffineSystem", C.fmt(c["cpp_lqr_us_per_step"]["median"]),
+                  f"final tilt {c['cpp_lqr_us_per_step']['final_tilt_deg']:.3f} deg"]]
+    else:
+        rows.append(["controller", "ERROR", c["error"]])
+    C.table(["experiment", "us/step", "note"], rows, file=file)
+    pc = r.get("plant_contact", {})
+    if pc and "error" not in pc:
+        print("\nBare plant at rest, us/step by discrete contact approximation", file=file)
+        ap = pc["approximations"]
+        C.table(["robot/pivot/equilibrium"] + ap,
+                [[k] + [C.fmt(v.get(a)) for a in ap] for k, v in pc["us_per_step"].items()], file=file)
+    n = r.get("numpy_us_per_call", {})
+    if n and "error" not in n:
+        print("\nSmall-vector calls, us per call", file=file)
+        C.table(["call", "us"], [[k, C.fmt(v, 2)] for k, v in n.items()], file=file)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args(argv)
+    result = run(a.quick, a.repeats)
+    C.emit(result, a.json, print_table, a.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
