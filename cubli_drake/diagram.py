@@ -30,46 +30,56 @@ from .true_state import TrueState
 STATE_PORTS = ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed")
 
 
-class DisturbanceTorque(LeafSystem):
-    """Torques in time windows, as plant generalized forces.
+def add_disturbances(builder, cube: CubePlant, windows):
+    """Torques in time windows as plant generalized forces, from a C++ TrajectorySource
+    (a zero-order-hold piecewise polynomial: nothing in Python runs per plant step).
 
-    ``applied_to: body``: a torque on the body [N m, world frame].  Hinge: the component along the
-    axle (world x); ball: the joint's velocities are the world angular velocity, so the
-    torque is its generalized force; free: the floating body's first three velocities
-    are the world angular velocity, likewise.
-    ``applied_to: motors``: extra torque on each wheel joint (the wheel gets +tau, the body -tau),
-    as paper 003 Exp. 3 applies its disturbance "on the x and y motors".
+    ``applied_to: body``: a torque on the body [N m, world frame].  Hinge: the component
+    along the axle (world x); ball: the joint's velocities are the world angular
+    velocity, so the torque is its generalized force; free: the floating body's first
+    three velocities are the world angular velocity, likewise.
+    ``applied_to: motors``: extra torque on each wheel joint (the wheel gets +tau, the body
+    -tau), as paper 003 Exp. 3 applies its disturbance "on the x and y motors".
     """
+    from pydrake.trajectories import PiecewisePolynomial
+    from pydrake.systems.primitives import TrajectorySource
 
-    def __init__(self, cube: CubePlant, windows):
-        super().__init__()
-        self._nv = cube.plant.num_velocities()
-        self._wheel_v = [j.velocity_start() for j in cube.wheel_joints]
-        pivot = cube.config.pivot
-        if pivot == "hinge":
-            self._rows = [cube.pivot_joint.velocity_start()]
-            self._axes = np.array([[1.0, 0.0, 0.0]])
-        elif pivot == "ball":
-            s = cube.pivot_joint.velocity_start()
-            self._rows, self._axes = [s, s + 1, s + 2], np.eye(3)
+    nv = cube.plant.num_velocities()
+    pivot = cube.config.pivot
+    if pivot == "hinge":
+        rows, axes = [cube.pivot_joint.velocity_start()], np.array([[1.0, 0.0, 0.0]])
+    else:
+        s = (cube.pivot_joint.velocity_start() if pivot == "ball"
+             else cube.body.floating_velocities_start_in_v())
+        rows, axes = [s, s + 1, s + 2], np.eye(3)
+    wheel_v = [j.velocity_start() for j in cube.wheel_joints]
+
+    def force(d):
+        f = np.zeros(nv)
+        torque = np.asarray(d.torque, float)
+        if d.applied_to == "motors":
+            for v, tau in zip(wheel_v, torque):
+                f[v] += tau
         else:
-            s = cube.body.floating_velocities_start_in_v()
-            self._rows, self._axes = [s, s + 1, s + 2], np.eye(3)
-        self._windows = [(d.start, d.start + d.duration, np.asarray(d.torque, float), d.applied_to)
-                         for d in windows]
-        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
+            f[rows] += axes @ torque
+        return f
 
-    def _calc(self, context, out):
-        t = context.get_time()
-        f = np.zeros(self._nv)
-        for t0, t1, torque, on in self._windows:
-            if t0 <= t < t1:
-                if on == "motors":
-                    for v, tau in zip(self._wheel_v, torque):
-                        f[v] += tau
-                else:
-                    f[self._rows] += self._axes @ torque
-        out.SetFromVector(f)
+    # Breakpoints at every window edge; the force on each interval is the sum of the
+    # windows covering it.
+    edges = sorted({0.0} | {d.start for d in windows} | {d.start + d.duration for d in windows})
+    values = []
+    for t0 in edges:
+        f = np.zeros(nv)
+        for d in windows:
+            if d.start <= t0 < d.start + d.duration:
+                f += force(d)
+        values.append(f)
+    times = edges + [edges[-1] + 1.0]
+    values.append(np.zeros(nv))
+    traj = PiecewisePolynomial.ZeroOrderHold(times, np.column_stack(values))
+    src = builder.AddSystem(TrajectorySource(traj, 0, True))  # holds the last value after
+    src.set_name("disturbance")
+    return src.get_output_port()
 
 
 class HoldPose(LeafSystem):
@@ -220,9 +230,7 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
     if brake is not None:
         forces.append(ports.pop("brake_force"))
     if s.disturbances:
-        dist = b.AddSystem(DisturbanceTorque(cube, s.disturbances))
-        dist.set_name("disturbance")
-        forces.append(dist.get_output_port())
+        forces.append(add_disturbances(b, cube, s.disturbances))
     if s.initial.hold_until > 0:
         hold = b.AddSystem(HoldPose(cube, s.initial.hold_until))
         hold.set_name("hand_hold")

@@ -163,6 +163,10 @@ def _pool_map(processes: int):
         # spawn, not fork: the parent runs Drake's threads, and fork() of a threaded
         # process can deadlock (Python 3.12 warns about it).
         ctx = multiprocessing.get_context("spawn")
+        # One BLAS thread per worker: numpy's OpenBLAS threads fight the other worker for
+        # the cores (measured: 10-36 % more runs per second; benchmarks/README.md).
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
         with ProcessPoolExecutor(max_workers=min(processes, len(jobs)), mp_context=ctx) as pool:
             return list(pool.map(_job, jobs))
     return run
