@@ -123,3 +123,10 @@ def test_sysid_cli_quick(tmp_path):
         if not p["fixed"]:
             assert abs(p["identified"] / p["true"] - 1) < 0.05, (name, p)
     assert (tmp_path / "sysid_bode.png").exists()
+
+
+def test_analyze_closed_loop_with_region_of_attraction():
+    out = json.loads(run("analyze", "diagrams/cube1d_edge_lqr.yaml", "--closed-loop", "--roa",
+                         "--json").stdout)
+    assert out["stable"]
+    assert 0 < out["roa_certified_deg"] <= out["roa_empirical_deg"]

@@ -1,0 +1,957 @@
+"""Region of attraction of an edge-balancing cube, two ways (issue #6).
+
+``roa_analysis(scenario)`` answers "from how far off upright does the controller bring the
+cube back?" for a hinge scenario with the LQR (``diagrams/cube1d_edge_lqr.yaml``)::
+
+    result = roa_analysis("diagrams/cube1d_edge_lqr.yaml", progress=True)
+    result.summary()["roa_certified_deg"], result.summary()["roa_empirical_deg"]
+    plot_roa_slice(result)          # docs/figures/roa_cube1d.png
+
+(a) Certified (``roa_certified_deg``): a quadratic Lyapunov function V(x) = x' P x whose
+    sublevel set {V <= rho} is proven, by sum-of-squares programs that Drake's
+    ``RegionOfAttraction`` solves on polynomial models of the closed loop, to lie in the
+    region of attraction.  The number is the largest initial tilt with zero rate and wheel
+    speed inside the set: sqrt(rho / P[0, 0]).
+(b) Empirical (``roa_empirical_deg``): the scenario's own diagram (discrete plant, motor
+    model with its current and voltage limits, the LQR at its period, everything
+    nonlinear) simulated from initial tilts at rest; the largest tilt that ends
+    ``balanced``, bisected to ``resolution_deg`` (0.1 deg).  Runs go to a process pool on
+    all local cores (spawn context: fork of Drake's threaded parent can deadlock).
+
+The polynomial model (``EdgeModel``), on x = (theta, theta', w) with w the wheel speed
+    Paper 000 eq. (3) with the plant's own numbers:
+
+        [I_C   a I_W] [theta'']   [m l g sin(theta) - C_P theta']
+        [a I_W   I_W] [w'     ] = [u - C_w w                    ]
+
+    I_C = I_C^O the whole robot's moment about the axle, wheel rigid; I_W the wheel's
+    axial moment; a = +-1 the wheel axis along the axle; m l the mass times the centre of
+    mass's distance from the axle (``plant.mass_properties``); C_P, C_w the spec's pivot
+    damping and wheel viscous friction (the plant's joint damping).  Eq. (3) as printed
+    divides by I_C^O; the plant's mass matrix above gives I_C^O - I_W
+    (docs/paper-notes.md).  sin(theta) becomes its Taylor polynomial T_n, n =
+    ``taylor_order`` (3).  Tests check the model's Jacobian against Drake's ``linearize``
+    and its exact-sin dynamics against the plant's ``EvalTimeDerivatives``.  The wheel
+    angle is left out: nothing depends on it and the LQR does not feed it back.
+
+What the certificate covers, and how the non-polynomial parts are handled
+    The loop is continuous time with the true state: the controller's 5 ms sampling, the
+    discrete plant's one-step torque delay and the motor's electrical lag are not in it
+    (the empirical sweep has them all).  Two parts of the loop are not polynomial; both
+    are bounded, not ignored:
+
+    - Input saturation.  The delivered torque for a command v is v while |v| is within
+      u_eff(w) = min(torque limit, K_t (V_s - K_e |w|) / R_m) (the compensated voltage
+      driver loses torque to back-EMF; a torque motor has a flat limit), and has v's sign
+      and at least u_eff otherwise.  So in the slab |K x| <= u_eff(w_b) / alpha with
+      |w| <= w_b it is phi v with phi in [alpha, 1] (a sector bound).
+    - Taylor truncation.  For |theta| <= theta_b, sin(theta) = T_n(theta) + psi theta with
+      |psi| <= c = theta_b^(n+1) / (n+2)! (Lagrange remainder).
+
+    V' is affine in (phi, psi), so V' < 0 on the set for the true loop whenever it is for
+    the four "vertex" polynomial systems phi in {alpha, 1}, psi in {-c, +c}.  ``certify``:
+
+    1. picks P by a semidefinite program (the invariant-ellipsoid LMI for a saturated
+       loop): maximize the tilt extent of {x' P x <= 1} subject to A' P + P A < 0 for the
+       linear loop at phi in {alpha, 1} and sin(theta)/theta in
+       {sin(theta_b)/theta_b - c, 1 + c} (the whole sin as a sector, which leaves the
+       Taylor terms room), with the ellipsoid inside the slab, in |w| <= w_b and in
+       |theta| <= theta_b (at most the floor and the controller's fall limit, beyond
+       which the model does not hold); scanned over alpha and w_b, refined locally;
+    2. runs ``RegionOfAttraction`` with ``lyapunov_candidate`` x' P x on each vertex
+       polynomial system (a ``SymbolicVectorSystem``); it returns V / rho_v, rho_v the
+       largest level on which V' < 0 (Drake's S-procedure (V - rho)(x'x)^d - lambda V'
+       is SOS);
+    3. rho = min(1, rho_v): the slab, theta_b and w_b hold at level 1.
+
+    The result holds for the exact sin and the saturated motor, for the continuous-time
+    loop, up to the SDP solver's tolerance (drake >= 1.58 also re-checks each SOS
+    certificate numerically).  RegionOfAttraction assumes, and drake 1.51 and 1.58 do
+    not check, that V' is negative definite at the origin; without it an unstable loop
+    gets a level > 0, so it is checked before each call (A_v' P + P A_v < 0).
+    Cross-checks: each rho_v is compared with the level at which sampled V' of that
+    vertex first turns non-negative (a larger rho_v is rejected as a numerical failure);
+    V' of the exact nonlinear saturated loop is sampled on the certified set
+    (``vdot_max_sampled`` < 0); the tests check certified <= empirical.
+    For comparison only, ``roa_taylor_unsaturated_deg`` is what Drake's default
+    (Lyapunov-equation candidate, Q = I in scaled coordinates) certifies for the Taylor
+    model without saturation: it ignores the torque limit and reaches past the floor.
+
+Solvers: Clarabel, else CSDP, else SCS (``pick_solver``; open source, no license).
+Clarabel certifies the shipped scenario on drake 1.51 and 1.58; on 1.58 SCS's solution
+of the saturated vertices fails Drake's certificate check (too inaccurate).
+
+Not supported (NotImplementedError): other pivots and equilibria, robots with more than
+one wheel or a wheel off the axle direction, wheel Coulomb/drag friction, jumps, the PID
+and the LQR with its tilt integrator.  With integrators the loop has a line of
+equilibria (the integral and the wheel speed trade off: u = C_w w), so the closed
+loop's linearization has an eigenvalue 0 and there is no asymptotically stable point to
+certify; the empirical sweep alone (``empirical_roa``) still works for any scenario.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import multiprocessing
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+SOLVER_PREFERENCE = ("Clarabel", "CSDP", "SCS")
+_SOLVER_CLASSES = {"Clarabel": "ClarabelSolver", "CSDP": "CsdpSolver", "SCS": "ScsSolver"}
+SUPPORTED = ("a hinge scenario at the upright equilibrium with controller.type lqr "
+             "(no integrator), a robot with one wheel along the axle (cube1d) and no wheel "
+             "Coulomb/drag friction, jump disabled")
+STATE_NAMES = ("theta", "theta_dot", "wheel_speed")
+DEFAULT_FIGURE = Path(__file__).resolve().parent.parent / "docs" / "figures" / "roa_cube1d.png"
+
+
+# ------------------------------------------------------------------------------ solvers
+
+
+def pick_solver(name: Optional[str] = None):
+    """(solver_id, name) of an open-source SDP solver: ``name``, or the first available
+    of Clarabel, CSDP, SCS.  None of them needs a license."""
+    from pydrake import solvers
+
+    names = [name] if name else list(SOLVER_PREFERENCE)
+    for n in names:
+        if n not in _SOLVER_CLASSES:
+            raise ValueError(f"solver: {n!r} is not one of {', '.join(SOLVER_PREFERENCE)}")
+        cls = getattr(solvers, _SOLVER_CLASSES[n], None)
+        if cls is not None and cls().available() and cls().enabled():
+            return cls.id(), n
+    raise RuntimeError(f"no SDP solver among {', '.join(names)} is available in this drake")
+
+
+def _solver(name: str):
+    from pydrake import solvers
+
+    return getattr(solvers, _SOLVER_CLASSES[name])()
+
+
+# ------------------------------------------------------------------------------- model
+
+
+def taylor_sin(theta, order: int):
+    """sin's Taylor polynomial of odd ``order`` about 0 (floats, arrays or Expressions)."""
+    if order < 1 or order % 2 == 0:
+        raise ValueError(f"taylor_order: {order!r} must be an odd positive integer")
+    out = 0.0 * theta
+    for k in range(1, order + 1, 2):
+        out = out + ((-1) ** ((k - 1) // 2) / math.factorial(k)) * theta ** k
+    return out
+
+
+def taylor_remainder_slope(theta_bound: float, order: int) -> float:
+    """c with |sin t - T_n(t)| <= c |t| for |t| <= theta_bound: theta_b^(n+1) / (n+2)!."""
+    return theta_bound ** (order + 1) / math.factorial(order + 2)
+
+
+@dataclass(frozen=True)
+class EdgeModel:
+    """A cube on its edge axle with one reaction wheel along the axle (module docstring)."""
+
+    robot: str
+    inertia: float  # I_C^O about the axle, wheel rigid [kg m^2]
+    wheel_inertia: float  # I_W, the wheel's axial moment [kg m^2]
+    coupling: float  # a: the wheel axis . the axle (+-1)
+    ml: float  # m l [kg m]
+    gravity: float  # [m/s^2]
+    pivot_damping: float  # C_P [N m s/rad]
+    wheel_damping: float  # C_w [N m s/rad]
+    lying_angle: float  # |hinge angle| at which a face reaches the floor [rad]
+
+    @staticmethod
+    def from_robot(robot, joint_damping: bool = True, gravity: Optional[float] = None) -> "EdgeModel":
+        """The model's terms from the robot's MultibodyPlant (``mass_properties``)."""
+        from .plant import GRAVITY, PlantConfig, build_cube_diagram, mass_properties
+        from .robots import load_robot
+
+        spec = load_robot(robot)
+        mp = mass_properties(spec)
+        _, cube = build_cube_diagram(spec, PlantConfig(pivot="hinge", time_step=0.0))
+        axle = cube.X_BM.rotation().matrix()[:, 0]  # the hinge axis, in the body frame
+        along = [i for i, a in enumerate(mp.wheel_axes_B) if abs(float(a @ axle)) > 1 - 1e-9]
+        if spec.num_wheels != 1 or len(along) != 1:
+            raise NotImplementedError(
+                f"roa: robot {spec.name!r} has {spec.num_wheels} wheels, {len(along)} along "
+                f"the axle; supported: {SUPPORTED}")
+        k = along[0]
+        com = mp.p_BoBcm - (mp.p_BoBcm @ axle) * axle  # from the axle
+        return EdgeModel(
+            robot=spec.name,
+            inertia=float(axle @ mp.I_O @ axle),
+            wheel_inertia=float(mp.wheel_axial[k]),
+            coupling=float(np.sign(mp.wheel_axes_B[k] @ axle)),
+            ml=float(mp.mass * np.linalg.norm(com)),
+            gravity=GRAVITY if gravity is None else float(gravity),
+            pivot_damping=float(spec.pivot_damping) if joint_damping else 0.0,
+            wheel_damping=float(spec.wheel_friction.viscous) if joint_damping else 0.0,
+            lying_angle=float(min(abs(a) for a in cube.lying_angles)),
+        )
+
+    def mass_matrix(self) -> np.ndarray:
+        c = self.coupling * self.wheel_inertia
+        return np.array([[self.inertia, c], [c, self.wheel_inertia]])
+
+    def accelerations(self, sin_theta, rate, wheel_speed, torque):
+        """(theta'', w') from sin(theta) (or its polynomial), the rates and the wheel
+        torque; numpy arrays or pydrake.symbolic Expressions."""
+        Minv = np.linalg.inv(self.mass_matrix())
+        g1 = self.ml * self.gravity * sin_theta - self.pivot_damping * rate
+        g2 = torque - self.wheel_damping * wheel_speed
+        return Minv[0, 0] * g1 + Minv[0, 1] * g2, Minv[1, 0] * g1 + Minv[1, 1] * g2
+
+    def linear(self) -> Tuple[np.ndarray, np.ndarray]:
+        """(A, B) on (theta, theta', w) with input u: the Jacobian at upright."""
+        Minv = np.linalg.inv(self.mass_matrix())
+        G = Minv @ [self.ml * self.gravity, 0.0]
+        D = Minv @ np.diag([self.pivot_damping, self.wheel_damping])
+        A = np.array([[0.0, 1.0, 0.0],
+                      [G[0], -D[0, 0], -D[0, 1]],
+                      [G[1], -D[1, 0], -D[1, 1]]])
+        return A, np.array([0.0, Minv[0, 1], Minv[1, 1]])
+
+    @property
+    def pendulum_rate(self) -> float:
+        """The upright's unstable pole without damping, sqrt(A[1, 0]) [rad/s]."""
+        return math.sqrt(max(self.linear()[0][1, 0], 1e-12))
+
+
+@dataclass
+class ClosedLoop:
+    """x' = f(x) + B sat(-K x) on x = (theta, theta', w)."""
+
+    model: EdgeModel
+    K: np.ndarray  # (3,): commanded torque u = -K x [N m]
+    torque_limit: float  # the controller's clip and the motor's current limit [N m]
+    back_emf_slope: float  # K_t K_e / R_m: torque the voltage envelope loses per rad/s
+    stall_torque: float  # K_t V_s / R_m [N m]; inf for a torque motor
+    gain_source: str  # how K was obtained
+    fall_limit: float = math.pi  # the controller switches off beyond this tilt [rad]
+
+    n = 3
+    state_names = list(STATE_NAMES)
+
+    def torque_envelope(self, wheel_speed_bound: float) -> float:
+        """u_eff(w_b): the torque delivered in either direction for any |w| <= w_b."""
+        volt = self.stall_torque - self.back_emf_slope * wheel_speed_bound
+        return max(0.0, min(self.torque_limit, volt))
+
+    @property
+    def no_load_speed(self) -> float:
+        return self.stall_torque / self.back_emf_slope if self.back_emf_slope > 0 else math.inf
+
+    def matrices(self):
+        """(A, B, G): the open loop's Jacobian, its input column and the column by which
+        the gravity term m l g theta enters."""
+        A, B = self.model.linear()
+        G = np.zeros(3)
+        G[1:] = np.linalg.inv(self.model.mass_matrix()) @ [self.model.ml * self.model.gravity, 0.0]
+        return A, B, G
+
+    def linear_closed_loop(self, phi: float = 1.0, psi: float = 0.0) -> np.ndarray:
+        """A + psi G e1' - phi B K: the loop with sin(theta) -> (1 + psi) theta and the
+        delivered torque phi times the command."""
+        A, B, G = self.matrices()
+        return A + psi * np.outer(G, [1.0, 0.0, 0.0]) - phi * np.outer(B, self.K)
+
+    def polynomial_dynamics(self, x, order: int, phi: float = 1.0, psi: float = 0.0):
+        """A vertex polynomial system: sin -> T_n + psi theta, sat(v) -> phi v
+        (x: symbolic, or numpy with states along the first axis)."""
+        u = -(float(self.K[0]) * x[0] + float(self.K[1]) * x[1] + float(self.K[2]) * x[2])
+        acc, wdot = self.model.accelerations(taylor_sin(x[0], order) + psi * x[0], x[1], x[2], phi * u)
+        if isinstance(acc, (float, np.ndarray)):
+            return np.array([x[1], acc, wdot], dtype=float)
+        return np.array([x[1], acc, wdot], dtype=object)
+
+    def true_dynamics(self, X: np.ndarray) -> np.ndarray:
+        """The exact-sin, saturated loop on the columns of X (3, N).
+
+        The command is clipped at the torque limit and at the compensated voltage
+        driver's envelope K_t (V_s -+ K_e w) / R_m in each direction.
+        """
+        X = np.asarray(X, float)
+        v = -(self.K @ X)
+        w = X[2]
+        up = np.minimum(self.torque_limit, self.stall_torque - self.back_emf_slope * w)
+        down = np.minimum(self.torque_limit, self.stall_torque + self.back_emf_slope * w)
+        u = np.clip(v, -np.maximum(down, 0.0), np.maximum(up, 0.0))
+        acc, wdot = self.model.accelerations(np.sin(X[0]), X[1], w, u)
+        return np.vstack([X[1], acc, wdot])
+
+
+def closed_loop_from_scenario(scenario, gain: str = "continuous") -> ClosedLoop:
+    """The closed loop that ``certify`` analyses, for a hinge LQR scenario.
+
+    gain: ``continuous`` (default) designs the LQR in continuous time with the scenario's
+    weights, ``design_lqr(robot, "hinge", "upright", period=0.0)``, the natural gain for
+    a continuous-time certificate; ``scenario`` takes the gain the scenario's controller
+    runs (the discrete design at its period unless lqr_continuous), applied continuously.
+    """
+    from .control.lqr import design_lqr
+    from .robots import load_robot
+
+    if gain not in ("continuous", "scenario"):
+        raise ValueError(f"gain: {gain!r} is not 'continuous' or 'scenario'")
+    s = _as_scenario(scenario)
+    _check_supported(s)
+    spec = load_robot(s.robot)
+    if spec.wheel_friction.coulomb != 0.0 or spec.wheel_friction.drag != 0.0:
+        raise NotImplementedError(f"roa: robot {spec.name!r} has wheel Coulomb/drag friction "
+                                  f"(not polynomial); supported: {SUPPORTED}")
+    model = EdgeModel.from_robot(spec, s.plant.joint_damping, s.plant.gravity)
+    c = s.controller
+    limit = c.torque_limit or spec.motor.torque_limit or math.inf
+    if spec.motor.torque_limit > 0:  # also the URDF effort limit on the actuation
+        limit = min(limit, spec.motor.torque_limit)
+    stall, slope = math.inf, 0.0
+    if s.motor:
+        from .control.motor import torque_constants, voltage_constants
+
+        if spec.motor.model == "voltage":
+            vc = voltage_constants(spec.motor, "si")  # what make_motor builds by default
+            stall = vc.stall_torque
+            slope = vc.torque_constant * vc.back_emf_constant / vc.resistance
+            limit = min(limit, vc.torque_constant * vc.max_current)
+        else:
+            limit = min(limit, torque_constants(spec.motor).max_torque)
+    period = 0.0 if (gain == "continuous" or c.lqr_continuous) else c.period
+    d = design_lqr(spec, "hinge", "upright", period=period, weights=c.lqr_weights)
+    names = d.state_names
+    wheel = spec.wheel_joints[0]
+    K = np.asarray(d.K[0, [names.index("pivot_hinge_q"), names.index("pivot_hinge_w"),
+                           names.index(f"{wheel}_w")]], float)
+    if d.K[0, names.index(f"{wheel}_q")] != 0.0:
+        raise NotImplementedError("roa: the LQR feeds back the wheel angle")
+    return ClosedLoop(model, K, limit, slope, stall, f"design_lqr(period={period:g})",
+                      fall_limit=math.radians(c.fall_limit_deg))
+
+
+def _as_scenario(scenario):
+    from .scenario import Scenario, load_scenario
+
+    return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+
+
+def _check_supported(s) -> None:
+    problems = []
+    if s.plant.pivot != "hinge":
+        problems.append(f"plant.pivot {s.plant.pivot!r}")
+    if s.initial.equilibrium != "upright":
+        problems.append(f"initial.equilibrium {s.initial.equilibrium!r}")
+    if s.controller.type != "lqr":
+        problems.append(f"controller.type {s.controller.type!r}")
+    elif s.controller.lqr_integrator:
+        problems.append("controller.lqr_integrator (a line of equilibria: no stable point)")
+    if s.jump.enabled:
+        problems.append("jump.enabled")
+    if problems:
+        raise NotImplementedError(
+            f"roa: {s.source or s.name or 'scenario'}: {'; '.join(problems)} not supported "
+            f"by the certificate; supported: {SUPPORTED}")
+
+
+# ------------------------------------------------------------------------- certificate
+
+
+def _finite(x):
+    return float(x) if math.isfinite(x) else None
+
+
+@dataclass
+class Certificate:
+    """{x : x' P x <= rho} lies in the region of attraction (rho = 0: no certificate)."""
+
+    loop: ClosedLoop
+    P: np.ndarray  # physical units, on STATE_NAMES
+    rho: float
+    solver: str
+    taylor_order: int
+    alpha: float  # sector: the delivered torque is at least alpha times the command
+    wheel_speed_bound: float  # w_b [rad/s]
+    theta_bound: float  # theta_b [rad]
+    torque_envelope: float  # u_eff(w_b) [N m]
+    vertex_rho: List[float] = field(default_factory=list)
+    vdot_max_sampled: float = math.nan  # max V'/V of the exact saturated loop on the set
+    rho_taylor_unsaturated: float = 0.0
+    P_taylor_unsaturated: Optional[np.ndarray] = None
+    reason: str = ""  # why there is no certificate
+    wall_time_s: float = 0.0
+
+    @property
+    def certified_tilt(self) -> float:
+        """The largest initial tilt [rad], zero rate and wheel speed, inside the set."""
+        return math.sqrt(self.rho / self.P[0, 0]) if self.rho > 0 else 0.0
+
+    @property
+    def taylor_unsaturated_tilt(self) -> float:
+        if self.rho_taylor_unsaturated <= 0 or self.P_taylor_unsaturated is None:
+            return 0.0
+        return math.sqrt(self.rho_taylor_unsaturated / self.P_taylor_unsaturated[0, 0])
+
+    def extents(self) -> np.ndarray:
+        """Half-widths of the certified set along each state."""
+        return np.sqrt(max(self.rho, 0.0) * np.diag(np.linalg.inv(self.P)))
+
+    def summary(self) -> dict:
+        sat = (f"sector bound: delivered torque in [{self.alpha:.3g}, 1] x command while "
+               f"|K x| <= {self.torque_envelope:.4g} N m / {self.alpha:.3g} and |w| <= "
+               f"{self.wheel_speed_bound:.4g} rad/s (torque limit and back-EMF envelope)")
+        return {
+            "roa_certified_deg": math.degrees(self.certified_tilt),
+            "rho": float(self.rho),
+            "lyapunov_P": self.P.tolist(),
+            "state_names": list(STATE_NAMES),
+            "gain_K": self.loop.K.tolist(),
+            "gain_source": self.loop.gain_source,
+            "solver": self.solver,
+            "taylor_order": self.taylor_order,
+            "saturation": sat if self.rho > 0 else "",
+            "sector_alpha": float(self.alpha),
+            "wheel_speed_bound_rad_s": _finite(self.wheel_speed_bound),
+            "torque_envelope_Nm": float(self.torque_envelope),
+            "theta_bound_deg": math.degrees(self.theta_bound),
+            "taylor_remainder_slope": taylor_remainder_slope(self.theta_bound, self.taylor_order),
+            "vertex_rho": [float(r) for r in self.vertex_rho],
+            "vdot_max_sampled": _finite(self.vdot_max_sampled),
+            "certified_extents": dict(zip(STATE_NAMES, self.extents().tolist())),
+            "roa_taylor_unsaturated_deg": math.degrees(self.taylor_unsaturated_tilt),
+            "rho_taylor_unsaturated": float(self.rho_taylor_unsaturated),
+            "certificate_reason": self.reason,
+            "certificate_wall_time_s": self.wall_time_s,
+        }
+
+
+def _scales(loop: ClosedLoop) -> np.ndarray:
+    """State scales for well-conditioned programs: theta 0.5 rad, theta' that times the
+    pendulum rate, w what that rate's momentum gives the wheel."""
+    m = loop.model
+    rate = 0.5 * m.pendulum_rate
+    return np.array([0.5, rate, rate * m.inertia / m.wheel_inertia])
+
+
+def _vertices(alpha: float, c: float) -> List[Tuple[float, float]]:
+    phis = (alpha, 1.0) if alpha < 1.0 else (1.0,)
+    psis = (-c, c) if c > 0 else (0.0,)
+    return [(phi, psi) for phi in phis for psi in psis]
+
+
+def _lmi_ellipsoid(loop: ClosedLoop, S: np.ndarray, alpha: float, w_b: float, theta_b: float,
+                   order: int, solver_name: str, decay: float = 1e-3):
+    """max t s.t. Q >= t e1 e1', A_v Q + Q A_v' <= -2 decay Q at the sector vertices,
+    {y' Q^-1 y <= 1} (y = x / S) in |K x| <= u_eff(w_b) / alpha, |theta| <= theta_b and
+    |w| <= w_b.  Returns (Q, t) or None."""
+    from pydrake.solvers import MathematicalProgram
+
+    u = loop.torque_envelope(w_b)
+    if u <= 0:
+        return None
+    Si, Sd = np.diag(1.0 / S), np.diag(S)
+    Ky = loop.K @ Sd
+    prog = MathematicalProgram()
+    Q = prog.NewSymmetricContinuousVariables(3, "Q")
+    t = prog.NewContinuousVariables(1, "t")[0]
+    with np.errstate(all="ignore"):  # numpy flags object (symbolic) products spuriously
+        # The whole sin as a sector, sin(theta) = (1 + psi) theta with psi in
+        # [sin(theta_b) / theta_b - 1, 0], widened by the Taylor remainder's c that the
+        # polynomial vertex systems add: room for the Taylor terms they keep exactly.
+        c = taylor_remainder_slope(theta_b, order)
+        for phi in ((alpha, 1.0) if alpha < 1 else (1.0,)):
+            for psi in (math.sin(theta_b) / theta_b - 1.0 - c, c):
+                Ay = Si @ loop.linear_closed_loop(phi, psi) @ Sd
+                prog.AddPositiveSemidefiniteConstraint(-(Ay @ Q + Q @ Ay.T + 2 * decay * Q))
+        E = np.zeros((3, 3))
+        E[0, 0] = 1.0
+        prog.AddPositiveSemidefiniteConstraint(Q - t * E)
+        prog.AddLinearConstraint(Ky @ Q @ Ky <= (u / alpha) ** 2)
+        prog.AddLinearConstraint(Q[0, 0] <= (theta_b / S[0]) ** 2)
+        if math.isfinite(w_b):
+            prog.AddLinearConstraint(Q[2, 2] <= (w_b / S[2]) ** 2)
+    prog.AddLinearCost(-t)
+    res = _solver(solver_name).Solve(prog)
+    if not res.is_success():
+        return None
+    Qv = res.GetSolution(Q)
+    Qv = 0.5 * (Qv + Qv.T)
+    if np.min(np.linalg.eigvalsh(Qv)) <= 1e-12 * max(1.0, np.max(np.abs(Qv))):
+        return None
+    return Qv, float(res.GetSolution(t))
+
+
+def _best_lmi(loop, S, alpha, w_b, theta_b, order, solver_name):
+    """(t, alpha, w_b, theta_b', Q): the LMI at theta_b, then with theta_b tightened to
+    that ellipsoid's own tilt extent (a narrower sin sector; the first ellipsoid stays
+    feasible, so this never shrinks it)."""
+    r = _lmi_ellipsoid(loop, S, alpha, w_b, theta_b, order, solver_name)
+    if r is None:
+        return None
+    tb = min(theta_b, S[0] * math.sqrt(r[0][0, 0]) * (1 + 1e-6))
+    r2 = _lmi_ellipsoid(loop, S, alpha, w_b, tb, order, solver_name)
+    if r2 is not None and r2[1] >= r[1]:
+        return r2[1], alpha, w_b, tb, r2[0]
+    return r[1], alpha, w_b, theta_b, r[0]
+
+
+def vertex_system(loop: ClosedLoop, order: int, phi: float = 1.0, psi: float = 0.0,
+                  S2: Optional[np.ndarray] = None):
+    """The vertex polynomial loop as a ``SymbolicVectorSystem`` in w = x / S2 (S2 None:
+    physical units).  Returns (system, state variables)."""
+    from pydrake.symbolic import MakeVectorVariable
+    from pydrake.systems.primitives import SymbolicVectorSystem
+
+    S2 = np.ones(3) if S2 is None else np.asarray(S2, float)
+    w = MakeVectorVariable(3, "w")
+    with np.errstate(all="ignore"):  # numpy flags object (symbolic) products spuriously
+        x = np.array([S2[i] * w[i] for i in range(3)], dtype=object)
+        f = loop.polynomial_dynamics(x, order, phi, psi)
+        dyn = np.array([(f[i] / S2[i]).Expand() for i in range(3)], dtype=object)
+    return SymbolicVectorSystem(state=w, dynamics=dyn), w
+
+
+def region_of_attraction_level(loop: ClosedLoop, order: int, phi: float, psi: float,
+                               P: Optional[np.ndarray], solver_id):
+    """Drake's ``RegionOfAttraction`` on one vertex polynomial system with the candidate
+    V = x' P x (physical units), or for P None Drake's own candidate (the Lyapunov
+    equation A' P + P A = -I in the coordinates of ``_scales``).
+
+    Returns (rho, P, info): V <= rho certified, or rho = 0 and the reason in ``info``.
+    The program runs in coordinates w = x / S2 in which {V <= 1} has unit half-widths,
+    stretched by sqrt(rho_est) (rho_est: the smallest sampled level with V' >= 0) so that
+    the level it looks for sits near |w| = 1: far levels are numerically hard.  A level
+    above rho_est contradicts the samples and is rejected as a numerical failure.
+    """
+    from pydrake.systems.analysis import RegionOfAttraction, RegionOfAttractionOptions
+
+    if P is None:
+        S2 = _scales(loop)
+    else:
+        k = min(30.0, max(1.0, math.sqrt(_sampled_level(loop, order, phi, psi, P))))
+        S2 = np.sqrt(np.diag(np.linalg.inv(P))) * k
+    system, w = vertex_system(loop, order, phi, psi, S2)
+    opts = RegionOfAttractionOptions()
+    opts.state_variables = w
+    opts.solver_id = solver_id
+    if P is not None:
+        Pw = np.diag(S2) @ P @ np.diag(S2)
+        Pw = 0.5 * (Pw + Pw.T)
+        # RegionOfAttraction assumes (and these drake versions do not check) that V' is
+        # negative definite at the origin; without it the S-procedure's (x'x)^d factor
+        # lets a numerically "feasible" level through for an unstable loop.
+        A = np.diag(1.0 / S2) @ loop.linear_closed_loop(phi, psi) @ np.diag(S2)
+        H = A.T @ Pw + Pw @ A
+        if np.max(np.linalg.eigvalsh(H)) >= -1e-8 * np.max(np.abs(H)):
+            return 0.0, P, ("V' is not negative definite at the origin for this vertex "
+                            "(A' P + P A is not negative definite): no certificate")
+        with np.errstate(all="ignore"):  # numpy flags object (symbolic) products spuriously
+            opts.lyapunov_candidate = w.dot(Pw @ w)
+    try:
+        V = RegionOfAttraction(system, system.CreateDefaultContext(), opts)
+        if P is None:  # the candidate Drake solved for
+            from pydrake.math import RealContinuousLyapunovEquation
+
+            A = np.diag(1.0 / S2) @ loop.linear_closed_loop(phi, psi) @ np.diag(S2)
+            Pw = RealContinuousLyapunovEquation(A, np.eye(3))
+            P = np.diag(1.0 / S2) @ Pw @ np.diag(1.0 / S2)
+    except (RuntimeError, ValueError, SystemExit) as e:
+        # drake 1.51 reports a failed DRAKE_THROW_UNLESS in RegionOfAttraction as SystemExit
+        return 0.0, P, f"RegionOfAttraction found no certificate: {str(e).splitlines()[0][:300]}"
+    v = V.Evaluate({w[0]: 1.0, w[1]: 0.0, w[2]: 0.0})
+    if not (np.isfinite(v) and v > 0):
+        return 0.0, P, "RegionOfAttraction returned a V that is not positive"
+    rho = float(Pw[0, 0] / v)  # RegionOfAttraction returns V / rho
+    rho_est = _sampled_level(loop, order, phi, psi, P)
+    if rho > rho_est * (1 + 1e-3):
+        return 0.0, P, (f"RegionOfAttraction's level {rho:.4g} exceeds the sampled level "
+                        f"{rho_est:.4g} at which V' >= 0: a numerical failure")
+    return rho, P, "ok"
+
+
+def _sampled_level(loop: ClosedLoop, order: int, phi: float, psi: float, P: np.ndarray,
+                   directions: int = 2000, seed: int = 1, cap: float = 1e4) -> float:
+    """The smallest V = x' P x over sampled x != 0 with V'(x) >= 0 for the vertex
+    polynomial system: an upper bound on its certifiable level (``cap`` if none)."""
+    rng = np.random.default_rng(seed)
+    L = np.linalg.cholesky(np.linalg.inv(P))
+    d = rng.normal(size=(3, directions))
+    d /= np.linalg.norm(d, axis=0)
+    radii = np.geomspace(1e-2, math.sqrt(cap), 80)
+    X = ((L @ d)[:, :, None] * radii[None, None, :]).reshape(3, -1)
+    F = loop.polynomial_dynamics(X, order, phi, psi)
+    V = np.einsum("in,ij,jn->n", X, P, X)
+    Vdot = 2 * np.einsum("in,ij,jn->n", X, P, F)
+    bad = Vdot >= 0
+    return float(np.min(V[bad])) if np.any(bad) else cap
+
+
+def certify(loop: ClosedLoop, taylor_order: int = 3, solver: Optional[str] = None,
+            alphas: Optional[Sequence[float]] = None,
+            wheel_speed_fractions: Sequence[float] = (0.2, 0.35, 0.5, 0.65, 0.8),
+            theta_bound: Optional[float] = None, candidates: int = 2, refine: bool = True,
+            samples: int = 20000, progress: bool = False) -> Certificate:
+    """The certified ellipsoid of ``loop`` (module docstring: an LMI picks P, then Drake's
+    RegionOfAttraction certifies its level on each vertex polynomial system).
+
+    alphas: sector lower bounds scanned (default 12 from 0.03 to 1).
+    wheel_speed_fractions: w_b as fractions of the no-load speed (voltage motors only).
+    theta_bound: theta_b [rad], at most (and by default) the floor's angle and the
+    controller's fall limit, beyond which the model (no floor, the controller on) does
+    not hold.  candidates: how many of the best LMI ellipsoids SOS may try.
+    rho = 0 (and ``reason``) when there is no certificate.
+    """
+    t0 = time.perf_counter()
+    taylor_sin(0.0, taylor_order)  # validates the order
+    solver_id, solver_name = pick_solver(solver)
+    S = _scales(loop)
+    theta_b = min(loop.model.lying_angle, loop.fall_limit)
+    if theta_bound is not None:
+        theta_b = min(theta_b, float(theta_bound))
+    alphas = list(np.geomspace(0.03, 1.0, 12)) if alphas is None else list(alphas)
+    w_bs = ([f * loop.no_load_speed for f in wheel_speed_fractions]
+            if loop.back_emf_slope > 0 else [math.inf])
+
+    def done(cert):
+        _taylor_baseline(cert, solver_id)
+        cert.wall_time_s = time.perf_counter() - t0
+        return cert
+
+    def fail(reason):
+        return done(Certificate(loop, np.eye(3), 0.0, solver_name, taylor_order, 1.0, 0.0,
+                                theta_b, 0.0, reason=reason))
+
+    if np.max(np.linalg.eigvals(loop.linear_closed_loop()).real) >= 0:
+        return fail("the closed loop's linearization is not stable: no Lyapunov function")
+    found = [r for a in alphas for wb in w_bs
+             if (r := _best_lmi(loop, S, a, wb, theta_b, taylor_order, solver_name)) is not None]
+    _report(progress, f"certify: {len(found)} of {len(alphas) * len(w_bs)} LMI ellipsoids feasible")
+    found.sort(key=lambda f: -f[0])
+    if found and refine:  # a finer grid around the best (alpha, w_b)
+        _, a0, wb0, _, _ = found[0]
+        local_w = ([wb0 + d * loop.no_load_speed for d in (-0.1, -0.05, 0.0, 0.05, 0.1)]
+                   if math.isfinite(wb0) else [wb0])
+        for a in np.geomspace(a0 / 1.3, min(1.0, a0 * 1.3), 5):
+            for wb in local_w:
+                if math.isfinite(wb) and not 0 < wb < loop.no_load_speed:
+                    continue
+                r = _best_lmi(loop, S, a, wb, theta_b, taylor_order, solver_name)
+                if r is not None:
+                    found.append(r)
+        found.sort(key=lambda f: -f[0])
+    best, reasons = None, []
+    for t, a, wb, tb, Qy in found[:candidates]:
+        P = np.diag(1.0 / S) @ np.linalg.inv(Qy) @ np.diag(1.0 / S)
+        P = 0.5 * (P + P.T)
+        rhos = []
+        for phi, psi in _vertices(a, taylor_remainder_slope(tb, taylor_order)):
+            rho_v, _, info = region_of_attraction_level(loop, taylor_order, phi, psi, P, solver_id)
+            rhos.append(rho_v)
+            if rho_v <= 0:
+                reasons.append(info)
+                break
+        rho = min(1.0, min(rhos))
+        _report(progress, f"certify: alpha {a:.3g}, w_b {wb:.4g} rad/s: LMI tilt "
+                          f"{math.degrees(S[0] * math.sqrt(t)):.2f} deg, vertex levels "
+                          f"{[round(r, 4) for r in rhos]}")
+        if rho > 0:
+            cand = Certificate(loop, P, rho, solver_name, taylor_order, a, wb, tb,
+                               loop.torque_envelope(wb), vertex_rho=rhos)
+            if best is None or cand.certified_tilt > best.certified_tilt:
+                best = cand
+            if rho >= 1.0:
+                break
+    if best is None:
+        return fail("; ".join(reasons) or "no LMI ellipsoid is feasible")
+    best.vdot_max_sampled = sample_vdot(best, samples)
+    return done(best)
+
+
+def _taylor_baseline(cert: Certificate, solver_id) -> None:
+    """Drake's default candidate on the unsaturated Taylor model (comparison only)."""
+    rho, P, _ = region_of_attraction_level(cert.loop, cert.taylor_order, 1.0, 0.0, None, solver_id)
+    if rho > 0:
+        cert.rho_taylor_unsaturated, cert.P_taylor_unsaturated = rho, P
+
+
+def sample_vdot(cert: Certificate, samples: int = 20000, seed: int = 0) -> float:
+    """max of V'(x) / V(x) over sampled x != 0 in {x' P x <= rho} for the exact-sin,
+    saturated loop (``ClosedLoop.true_dynamics``); negative when the samples agree with
+    the certificate.  Half the samples on the boundary, half inside."""
+    rng = np.random.default_rng(seed)
+    L = np.linalg.cholesky(np.linalg.inv(cert.P))
+    d = rng.normal(size=(3, samples))
+    d /= np.linalg.norm(d, axis=0)
+    r = np.ones(samples)
+    r[samples // 2:] = rng.uniform(0.05, 1.0, samples - samples // 2) ** (1.0 / 3)
+    X = math.sqrt(cert.rho) * (L @ d) * r
+    F = cert.loop.true_dynamics(X)
+    V = np.einsum("in,ij,jn->n", X, cert.P, X)
+    Vdot = 2 * np.einsum("in,ij,jn->n", X, cert.P, F)
+    return float(np.max(Vdot / V))
+
+
+# --------------------------------------------------------------------------- empirical
+
+
+@dataclass
+class Run:
+    tilt_deg: float
+    rate: float  # initial hinge rate [rad/s]
+    balanced: bool
+    fallen: bool
+    max_tilt_deg: float
+
+
+@dataclass
+class EmpiricalRoa:
+    scenario: str
+    recovered_deg: float  # the largest tilt that recovered (below the first failure)
+    failed_deg: float  # the smallest tilt that did not (inf if none did)
+    resolution_deg: float
+    runs: List[Run] = field(default_factory=list)
+    non_monotonic: List[float] = field(default_factory=list)  # recovered above a failure
+    processes: int = 1
+    wall_time_s: float = 0.0
+
+    def summary(self) -> dict:
+        return {
+            "roa_empirical_deg": float(self.recovered_deg),
+            "empirical_first_failure_deg": _finite(self.failed_deg),
+            "empirical_resolution_deg": self.resolution_deg,
+            "empirical_runs": len(self.runs),
+            "empirical_non_monotonic_deg": [float(t) for t in self.non_monotonic],
+            "empirical_processes": self.processes,
+            "empirical_wall_time_s": self.wall_time_s,
+        }
+
+
+def _sweep_scenario(s):
+    """The scenario the sweeps run: released at rest, without disturbances."""
+    s = copy.deepcopy(s)
+    s.disturbances = []
+    s.initial.angular_velocity = [0.0, 0.0, 0.0]
+    s.initial.wheel_speed = []
+    return s
+
+
+def _run_job(args) -> Run:
+    """One simulation from (scenario, tilt [deg], hinge rate [rad/s]); runs in a worker."""
+    from .simulate import simulate
+
+    s, tilt_deg, rate = args
+    s = copy.deepcopy(s)
+    s.initial.tilt_deg = float(tilt_deg)
+    s.initial.angular_velocity = [float(rate), 0.0, 0.0]
+    out = simulate(s).summary()
+    return Run(float(tilt_deg), float(rate), bool(out["balanced"]), bool(out["fallen"]),
+               float(out["max_tilt_deg"]))
+
+
+class _Pool:
+    """A spawn-context process pool (fork of Drake's threaded parent can deadlock), kept
+    for a whole sweep; in-process runs for one process."""
+
+    def __init__(self, processes: Optional[int]):
+        self.processes = max(1, processes or os.cpu_count() or 1)
+        self._pool = None
+
+    def __enter__(self):
+        if self.processes > 1:
+            ctx = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx)
+        return self
+
+    def __exit__(self, *exc):
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def map(self, jobs, progress: bool = False, label: str = "") -> List[Run]:
+        it = map(_run_job, jobs) if self._pool is None else self._pool.map(_run_job, jobs)
+        out = []
+        for k, r in enumerate(it, 1):
+            out.append(r)
+            if progress and label:
+                print(f"\r[roa] {label}: {k}/{len(jobs)}", end="", file=sys.stderr, flush=True)
+        if progress and label:
+            print(file=sys.stderr, flush=True)
+        return out
+
+
+def empirical_roa(scenario, resolution_deg: float = 0.1, grid_deg: Optional[Sequence[float]] = None,
+                  processes: Optional[int] = None, progress: bool = False) -> EmpiricalRoa:
+    """The largest initial tilt (at rest) from which the scenario's diagram recovers.
+
+    A grid of tilts (default every 5 deg short of the floor), then parallel bisection of
+    [largest recovered below the first failure, first failure]: each round runs one tilt
+    per process, splitting the bracket into processes + 1 parts, until it is at most
+    ``resolution_deg`` wide.  Any scenario (pivot hinge or not) can be swept.
+    """
+    t0 = time.perf_counter()
+    s = _sweep_scenario(_as_scenario(scenario))
+    floor = 45.0
+    try:
+        floor = math.degrees(EdgeModel.from_robot(s.robot).lying_angle)
+    except NotImplementedError:
+        pass
+    grid = sorted(grid_deg) if grid_deg is not None else list(np.arange(5.0, floor - 1e-9, 5.0))
+    with _Pool(processes) as pool:
+        runs = pool.map([(s, g, 0.0) for g in grid], progress, f"{s.name}: grid of {len(grid)} tilts")
+        lo, hi = _bracket(runs)
+        _report(progress, f"{s.name}: grid bracket [{lo:.2f}, {hi:.2f}] deg")
+        k = 0
+        while math.isfinite(hi) and hi - lo > resolution_deg + 1e-9:
+            pts = np.linspace(lo, hi, pool.processes + 2)[1:-1]
+            runs += pool.map([(s, float(p), 0.0) for p in pts])
+            lo, hi = _bracket(runs)
+            k += 1
+            _report(progress, f"{s.name}: bisection round {k}: [{lo:.3f}, {hi:.3f}] deg")
+    odd = sorted(r.tilt_deg for r in runs if r.balanced and r.tilt_deg > hi)
+    return EmpiricalRoa(s.name, lo, hi, resolution_deg, runs, odd, pool.processes,
+                        time.perf_counter() - t0)
+
+
+def _bracket(runs: List[Run]) -> Tuple[float, float]:
+    hi = min((r.tilt_deg for r in runs if not r.balanced), default=math.inf)
+    lo = max((r.tilt_deg for r in runs if r.balanced and r.tilt_deg < hi), default=0.0)
+    return lo, hi
+
+
+def _report(progress: bool, text: str) -> None:
+    if progress:
+        print(f"[roa] {text}", file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------- results
+
+
+@dataclass
+class RoaResult:
+    scenario: str
+    certificate: Certificate
+    empirical: Optional[EmpiricalRoa]
+    wall_time_s: float = 0.0
+    source: object = None  # the Scenario analysed
+
+    def summary(self) -> dict:
+        """One JSON-ready object; keys ``roa_certified_deg``, ``roa_empirical_deg``,
+        ``rho``, ``solver``, ``taylor_order`` (design.md) and the details."""
+        out = {"scenario": self.scenario, "robot": self.certificate.loop.model.robot,
+               "controller": "lqr"}
+        out.update(self.certificate.summary())
+        if self.empirical is not None:
+            out.update(self.empirical.summary())
+            out["certified_inside_empirical"] = bool(
+                out["roa_certified_deg"] <= self.empirical.recovered_deg)
+        else:
+            out["roa_empirical_deg"] = None
+            out["certified_inside_empirical"] = None
+        out["model"] = ("continuous loop, true state, sin -> Taylor polynomial with a "
+                        "Lagrange-remainder bound, saturation as a sector bound; the "
+                        "empirical sweep runs the scenario's sampled-data diagram")
+        out["wall_time_s"] = self.wall_time_s
+        return out
+
+
+def roa_analysis(scenario, *, taylor_order: int = 3, solver: Optional[str] = None,
+                 gain: str = "continuous", empirical: bool = True, resolution_deg: float = 0.1,
+                 processes: Optional[int] = None, progress: bool = False) -> RoaResult:
+    """Both regions of attraction of a hinge LQR scenario (``cubli-drake analyze FILE
+    --closed-loop``).  ``scenario``: a path to a YAML file or a Scenario.
+
+    taylor_order: of sin in the polynomial model (3; 5 takes minutes).  solver:
+    ``Clarabel`` | ``CSDP`` | ``SCS`` (default: the first available).  gain: see
+    ``closed_loop_from_scenario``.  empirical: False skips the simulation sweep.
+    processes: the sweep's pool size (default: all local cores).  progress: to stderr.
+    Raises NotImplementedError for scenarios other than ``SUPPORTED``.
+    """
+    t0 = time.perf_counter()
+    s = _as_scenario(scenario)
+    loop = closed_loop_from_scenario(s, gain=gain)
+    cert = certify(loop, taylor_order=taylor_order, solver=solver, progress=progress)
+    _report(progress, f"certified {math.degrees(cert.certified_tilt):.2f} deg "
+                      f"(rho {cert.rho:.4g}, {cert.solver}, {cert.wall_time_s:.1f} s)")
+    emp = empirical_roa(s, resolution_deg, processes=processes, progress=progress) if empirical else None
+    return RoaResult(s.name, cert, emp, time.perf_counter() - t0, source=s)
+
+
+# ------------------------------------------------------------------------------ figure
+
+
+def plot_roa_slice(result: RoaResult, path=DEFAULT_FIGURE,
+                   tilts_deg: Sequence[float] = tuple(np.linspace(-42.0, 42.0, 15)),
+                   rates: Sequence[float] = tuple(np.linspace(-8.0, 8.0, 9)),
+                   processes: Optional[int] = None, progress: bool = False,
+                   runs: Optional[Sequence[Run]] = None) -> dict:
+    """The (theta, theta') slice at zero wheel speed: the certified set, Drake's default
+    set for the unsaturated Taylor model, and the scenario diagram's recovered/fallen
+    initial conditions on a coarse grid (one simulation each, on the process pool; about
+    a minute on 2 cores for the default 15 x 9 grid).  ``runs``: reuse the runs of an
+    earlier call instead.  Writes ``path`` (PNG, default docs/figures/roa_cube1d.png);
+    returns the path and the runs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if runs is None:
+        s = _sweep_scenario(_as_scenario(result.source))
+        with _Pool(processes) as pool:
+            runs = pool.map([(s, float(t), float(r)) for r in rates for t in tilts_deg],
+                            progress, "figure grid")
+    runs = [r if isinstance(r, Run) else Run(**r) for r in runs]
+    cert = result.certificate
+    floor = math.degrees(cert.loop.model.lying_angle)
+    fig, ax = plt.subplots(figsize=(8.0, 6.8))
+    ok = [r for r in runs if r.balanced]
+    bad = [r for r in runs if not r.balanced]
+    ax.plot([r.tilt_deg for r in ok], [r.rate for r in ok], "o", color="tab:green", ms=5,
+            label="simulated (full diagram): recovers")
+    ax.plot([r.tilt_deg for r in bad], [r.rate for r in bad], "x", color="tab:red", ms=6,
+            label="simulated (full diagram): falls")
+    _ellipse(ax, cert.P, cert.rho, "tab:blue", "-", 2.0,
+             f"certified set V <= rho, saturation and Taylor remainder bounded: "
+             f"tilt {math.degrees(cert.certified_tilt):.1f} deg")
+    if cert.P_taylor_unsaturated is not None:
+        _ellipse(ax, cert.P_taylor_unsaturated, cert.rho_taylor_unsaturated, "0.45", "--", 1.0,
+                 f"Drake's default V, Taylor model without saturation (not valid): "
+                 f"tilt {math.degrees(cert.taylor_unsaturated_tilt):.1f} deg")
+    if result.empirical is not None:
+        e = result.empirical.recovered_deg
+        ax.plot([-e, e], [0.0, 0.0], "|", color="k", ms=14, mew=2,
+                label=f"empirical limit at rest (bisection to "
+                      f"{result.empirical.resolution_deg:g} deg): {e:.1f} deg")
+    for x in (-floor, floor):
+        ax.axvspan(x, math.copysign(floor + 20, x), color="0.85", zorder=0)
+    r_max = max(abs(r) for r in rates) + 1.0
+    ax.set_xlim(-floor - 5, floor + 5)
+    ax.set_ylim(-r_max, r_max)
+    ax.set_xlabel("initial tilt theta [deg]   (grey: the floor)")
+    ax.set_ylabel("initial rate theta' [rad/s]")
+    ax.set_title(f"{result.scenario}: region of attraction, slice at wheel speed 0 "
+                 f"({cert.solver}, Taylor order {cert.taylor_order})", fontsize=10)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1,
+              frameon=False)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return {"path": str(path), "runs": [r.__dict__ for r in runs]}
+
+
+def _ellipse(ax, P, rho, color, ls, lw, label):
+    """The slice {x' P x <= rho, w = 0} in (theta [deg], theta' [rad/s])."""
+    if rho <= 0:
+        return
+    ev, U = np.linalg.eigh(P[:2, :2] / rho)
+    a = np.linspace(0, 2 * np.pi, 300)
+    pts = U @ (np.vstack([np.cos(a), np.sin(a)]) / np.sqrt(ev)[:, None])
+    ax.plot(np.degrees(pts[0]), pts[1], color=color, ls=ls, lw=lw, label=label)
