@@ -68,7 +68,7 @@ from typing import Optional, Sequence, Tuple, Union
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..estimation import quat_multiply, quat_to_rotation  # noqa: F401  (re-exported)
+from ..estimation import quat_from_up, quat_multiply, quat_to_rotation  # noqa: F401  (re-exported)
 from ..plant import GRAVITY, mass_properties
 from ..robots import RobotSpec, WheelFriction, load_robot
 from .base import FALL_LIMIT  # paper 000 section 4.2 ("lying" beyond 39 deg)
@@ -504,10 +504,4 @@ class FeedbackLinearization(CornerAttitudeController):
 def _corner_quaternion(up_B: np.ndarray) -> np.ndarray:
     """q_WR of the corner equilibrium: the smallest rotation taking up_B to world z
     (paper 003's q_u of eq. (82) for a cube with r_c along the diagonal)."""
-    u = up_B / np.linalg.norm(up_B)
-    axis = np.cross(u, E_Z)
-    s, c = np.linalg.norm(axis), float(u @ E_Z)
-    if s < 1e-12:
-        return np.array([1.0, 0.0, 0.0, 0.0]) if c > 0 else np.array([0.0, 1.0, 0.0, 0.0])
-    angle = math.atan2(s, c)
-    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis / s])
+    return quat_from_up(up_B)
