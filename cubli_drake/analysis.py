@@ -10,7 +10,6 @@ from typing import List, Optional
 
 import numpy as np
 import scipy.optimize
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Linearize
 
 try:  # drake >= 1.x keeps it in pydrake.systems.primitives
@@ -21,7 +20,7 @@ except ImportError:  # pragma: no cover
 from .plant import (
     CubePlant,
     PlantConfig,
-    add_cube_plant,
+    build_cube_diagram,
     equilibrium_pose,
     set_equilibrium,
 )
@@ -183,13 +182,6 @@ def _state_names(cube: CubePlant) -> List[str]:
         return list(plant.GetStateNames())
 
 
-def build_linearization_diagram(cube_robot, config: PlantConfig):
-    builder = DiagramBuilder()
-    cube = add_cube_plant(builder, cube_robot, config)
-    builder.ExportInput(cube.plant.get_actuation_input_port(), "actuation")
-    return builder.Build(), cube
-
-
 def linearize(
     robot: "str | RobotSpec",
     pivot: str,
@@ -210,7 +202,7 @@ def linearize(
         joint_damping=joint_damping,
         use_sampled_output_ports=False,
     )
-    diagram, cube = build_linearization_diagram(robot, config)
+    diagram, cube = build_cube_diagram(robot, config)
     # Validates the name before any work.
     equilibrium_pose(cube, equilibrium)
     context = diagram.CreateDefaultContext()

@@ -21,7 +21,7 @@ from .control.pid import ParallelPid
 from .estimation import WheelSpeedObserver
 from .events import BrakeActuator, JumpSupervisor, add_brake
 from .estimator_wiring import add_estimators
-from .plant import CubePlant, add_cube_plant
+from .plant import CubePlant, add_cube_plant, edge_axle_frame
 from .robots import load_robot
 from .scenario import Scenario
 from .sensors import ImuConfig, add_wheel_encoders
@@ -139,7 +139,7 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
     if c.type == "pid":
         if cube.config.pivot == "ball":
             raise ValueError("controller.type pid balances on an edge: use the hinge or free pivot")
-        R_BM = cube.X_BM.rotation().matrix() if cube.X_BM is not None else _edge_R_BM(spec)
+        R_BM = edge_axle_frame(spec).rotation().matrix()
         wheel = spec.wheel_joints.index(spec.brakes[0].wheel_joint) if (gated and spec.brakes) else 0
         return ParallelPid(spec, R_BM, c.pid, c.period, limit, fall, wheel=wheel, start=c.start, gated=gated)
     if c.type == "lqr":
@@ -154,13 +154,6 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
         return cls(spec, zeta=c.zeta, omega_n=c.omega_n or None, alpha=c.alpha, period=c.period,
                    torque_limit=limit, fall_limit=fall, yaw_reference=yaw, start=c.start)
     raise ValueError(f"controller.type: {c.type!r}")
-
-
-def _edge_R_BM(spec) -> np.ndarray:
-    from .plant import PlantConfig, build_cube_diagram
-
-    _, hinge = build_cube_diagram(spec, PlantConfig(pivot="hinge"))
-    return hinge.X_BM.rotation().matrix()
 
 
 def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
@@ -280,7 +273,7 @@ def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
     cfg = s.jump.brake
     wheel = spec.wheel_joints.index(bs.wheel_joint)
     limit = s.controller.torque_limit or spec.motor.torque_limit or math.inf
-    R_BM = cube.X_BM.rotation().matrix() if cube.X_BM is not None else _edge_R_BM(spec)
+    R_BM = edge_axle_frame(spec).rotation().matrix()
     sup = b.AddSystem(JumpSupervisor(spec.num_wheels, wheel, R_BM,
                                      s.jump.supervisor, s.controller.period, limit))
     sup.set_name("jump_supervisor")

@@ -336,10 +336,16 @@ def _lying_angle(R_MB: RotationMatrix, n_B: np.ndarray) -> float:
     return float(np.angle(np.exp(1j * (-np.pi / 2 - phi))))
 
 
+def edge_axle_frame(robot: "str | RobotSpec") -> RigidTransform:
+    """X_BM of the hinge's axle frame (x along the edge through O, z toward the centre of
+    mass), from the plant's mass properties: what the hinge pivot and every edge
+    controller use, without building a plant."""
+    return _edge_frame(mass_properties(robot).p_BoBcm)
+
+
 def _add_hinge(cube: CubePlant, damping: float) -> None:
     plant = cube.plant
-    props = mass_properties(cube.robot)
-    X_BM = _edge_frame(props.p_BoBcm)
+    X_BM = edge_axle_frame(cube.robot)
     R_MB = X_BM.rotation().inverse()
     a = _lying_angle(R_MB, np.array([0.0, 0.0, -1.0]))  # face z = 0 down
     b = _lying_angle(R_MB, np.array([0.0, -1.0, 0.0]))  # face y = 0 down

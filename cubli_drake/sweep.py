@@ -54,11 +54,10 @@ class ThresholdResult:
 
 def eq23_threshold(robot) -> float:
     """Paper 000 eq. (23) with I_C^O, m l and I_W taken from the MultibodyPlant."""
-    from .plant import PlantConfig, build_cube_diagram, mass_properties
+    from .plant import edge_axle_frame, mass_properties
 
     mp = mass_properties(robot)
-    _, cube = build_cube_diagram(robot, PlantConfig(pivot="hinge"))
-    axis = cube.X_BM.rotation().matrix()[:, 0]  # the axle, in the body frame
+    axis = edge_axle_frame(robot).rotation().matrix()[:, 0]  # the axle, in the body frame
     I_CO = float(axis @ mp.I_O @ axis)
     com = mp.p_BoBcm - (mp.p_BoBcm @ axis) * axis  # from the axle
     ml = mp.mass * float(np.linalg.norm(com))

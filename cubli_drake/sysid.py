@@ -1180,12 +1180,9 @@ def plot_bode(result: SysidResult, path, output: str = "theta_dot", title: Optio
     axp.set_ylabel("phase [deg]")
     axp.set_xlabel("frequency [Hz]")
     axp.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    from .viz import save_figure
+
+    return save_figure(fig, path, dpi=120)
 
 
 def make_figure(path=None, scenario=None, **kwargs) -> Tuple[Path, dict]:

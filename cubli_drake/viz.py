@@ -75,10 +75,17 @@ def plot_response(result, path: Path, title: str = "") -> Path:
         axes[2].legend(fontsize=8)
     if title:
         axes[0].set_title(title, fontsize=10, pad=14)
+    return save_figure(fig, path, dpi=110)
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> Path:
+    """Lay out, write as PNG (creating the folder), close; returns the path."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 

@@ -30,8 +30,8 @@ from pydrake.systems.controllers import (
 )
 
 from ..analysis import controllable_basis, linearize
-from ..estimation import quat_multiply, quat_to_rotation
-from ..plant import PlantConfig, build_cube_diagram, equilibrium_pose
+from ..estimation import quat_to_rotation
+from ..plant import edge_axle_frame
 from ..robots import RobotSpec, load_robot
 from .base import DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, up_in_body
 
@@ -184,8 +184,7 @@ class LqrController(DiscreteController):
         self._z = self.DeclareDiscreteState(len(design.integrated))
         self._yaw = self.DeclareDiscreteState(2)  # [aligned?, offset]
         if design.pivot == "hinge":
-            _, cube = build_cube_diagram(spec, PlantConfig(pivot="hinge"))
-            self._R_BM = cube.X_BM.rotation().matrix()
+            self._R_BM = edge_axle_frame(spec).rotation().matrix()
             self._i_theta = names.index("pivot_hinge_q")
             self._i_rate = names.index("pivot_hinge_w")
         else:
