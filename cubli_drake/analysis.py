@@ -6,11 +6,15 @@ dynamics by hand.  Closed-form values from the papers are checked against it in 
 """
 
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import List, Optional, Sequence
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
-from pydrake.systems.primitives import Linearize
+from pydrake.systems.analysis import DiscreteTimeApproximation
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LinearSystem, Linearize, MatrixGain, Multiplexer
+from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 try:  # drake >= 1.x keeps it in pydrake.systems.primitives
     from pydrake.systems.primitives import OutputPortSelection
@@ -20,7 +24,7 @@ except ImportError:  # pragma: no cover
 from .plant import (
     CubePlant,
     PlantConfig,
-    build_cube_diagram,
+    add_cube_plant,
     equilibrium_pose,
     set_equilibrium,
 )
@@ -41,7 +45,11 @@ class AnalysisError(RuntimeError):
 
 @dataclass
 class Linearization:
-    """x_dot = A x + B u (continuous) or x[k+1] = A x[k] + B u[k] (time_step > 0)."""
+    """x_dot = A x + B u (continuous) or x[k+1] = A x[k] + B u[k] (time_step > 0).
+
+    With a sensor set (``linearize(..., sensors=...)``) also y = C x + D u, the ideal
+    (noise-free) measurements linearized through Drake's own sensor systems.
+    """
 
     robot: str
     pivot: str
@@ -52,6 +60,10 @@ class Linearization:
     time_step: float
     state_names: List[str] = field(default_factory=list)
     equilibrium_residual: float = 0.0
+    C: Optional[np.ndarray] = None
+    D: Optional[np.ndarray] = None
+    sensors: List[str] = field(default_factory=list)
+    output_names: List[str] = field(default_factory=list)
 
     @property
     def state_dim(self) -> int:
@@ -72,9 +84,42 @@ class Linearization:
         """PBH test: eigenvalues s with rank [sI - A, B] < n, with their left eigenvectors."""
         return pbh_uncontrollable(self.A, self.B, self.time_step, self.state_names)
 
+    def pbh(self) -> List[dict]:
+        """The PBH rank test at every distinct eigenvalue (``pbh_table``)."""
+        return pbh_table(self.A, self.B, self.time_step)
+
+    def _require_outputs(self) -> None:
+        if self.C is None:
+            raise AnalysisError(
+                "observability needs a sensor set: linearize(..., sensors=[...]) with "
+                f"names from {sorted(SENSOR_SETS)}"
+            )
+
+    def observability_rank(self) -> int:
+        """Dimension of the observable subspace from the chosen sensors (Krylov, dual)."""
+        self._require_outputs()
+        return controllable_subspace_dim(self.A.T, self.C.T)
+
+    def unobservable_modes(self) -> List[dict]:
+        """Eigenvalues the sensors cannot see, each with its state direction v (A v = s v,
+        C v = 0): the dual of ``uncontrollable_modes``."""
+        self._require_outputs()
+        modes = pbh_uncontrollable(self.A.T, self.C.T, self.time_step, self.state_names)
+        for m in modes:
+            m["state_vector"] = m.pop("left_vector")
+        return modes
+
+    def controllability_gramian(self, horizon: float) -> np.ndarray:
+        """W(T) = int_0^T e^{A t} B B^T e^{A^T t} dt (discrete: the sum over T / h steps)."""
+        return controllability_gramian(self.A, self.B, horizon, self.time_step)
+
+    def discretize(self, period: float) -> "Linearization":
+        """The zero-order-hold discretization at ``period`` (continuous models only)."""
+        return discretize_zoh(self, period)
+
     def summary(self) -> dict:
         """The JSON object of ``cubli-drake analyze`` (keys from design.md)."""
-        return {
+        out = {
             "robot": self.robot,
             "pivot": self.pivot,
             "equilibrium": self.equilibrium,
@@ -84,9 +129,131 @@ class Linearization:
             "open_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues()],
             "controllability_rank": int(self.controllability_rank()),
             "uncontrollable_modes": self.uncontrollable_modes(),
+            "pbh": self.pbh(),
             "equilibrium_residual": float(self.equilibrium_residual),
             "note": NOTES.get(self.pivot, ""),
         }
+        if self.C is not None:
+            out.update({
+                "sensors": list(self.sensors),
+                "output_names": list(self.output_names),
+                "observability_rank": int(self.observability_rank()),
+                "unobservable_modes": self.unobservable_modes(),
+            })
+        return out
+
+
+def _matrix(M: np.ndarray) -> List[List[float]]:
+    return [[float(v) for v in row] for row in np.atleast_2d(M)]
+
+
+def controllability_gramian(
+    A: np.ndarray, B: np.ndarray, horizon: float, time_step: float = 0.0
+) -> np.ndarray:
+    """Finite-horizon controllability Gramian.
+
+    Continuous: W(T) = int_0^T e^{A t} B B^T e^{A^T t} dt, by Van Loan's block
+    exponential and doubling (no quadrature).  It is defined for the unstable A of a
+    balancing cube, where the infinite-horizon Gramian does not exist.  Discrete
+    (``time_step`` h > 0): W_N = sum_{k<N} A^k B B^T (A^T)^k with N = round(T / h).
+    """
+    if not np.isfinite(horizon) or horizon <= 0:
+        raise AnalysisError(f"gramian horizon must be a positive time in s, got {horizon!r}")
+    n = A.shape[0]
+    if time_step > 0:
+        steps = int(round(horizon / time_step))
+        if steps < 1:
+            raise AnalysisError(
+                f"gramian horizon {horizon} s is shorter than the time step {time_step} s"
+            )
+        W = np.zeros((n, n))
+        M = B.copy()
+        for _ in range(steps):
+            W += M @ M.T
+            M = A @ M
+        return 0.5 * (W + W.T)
+    # Van Loan (1978) on a short piece T0 = T / 2^k with |A| T0 <= 1, where the block
+    # exponential is well conditioned: expm([[-A, B B^T], [0, A^T]] T0) = [[., F12],
+    # [0, F22]], F22 = e^{A^T T0}, W(T0) = F22^T F12.  Then double: W(2t) = W(t) +
+    # e^{A t} W(t) e^{A^T t}.  (One exponential over the whole T overflows e^{-A T}
+    # for a stable A.)
+    k = max(0, int(np.ceil(np.log2(max(np.linalg.norm(A, 1) * horizon, 1e-300)))))
+    t0 = horizon / 2.0**k
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A
+    M[:n, n:] = B @ B.T
+    M[n:, n:] = A.T
+    E = scipy.linalg.expm(M * t0)
+    W = E[n:, n:].T @ E[:n, n:]
+    Phi = E[n:, n:].T  # e^{A t0}
+    for _ in range(k):
+        W = W + Phi @ W @ Phi.T
+        Phi = Phi @ Phi
+    return 0.5 * (W + W.T)
+
+
+def gramian_summary(W: np.ndarray, horizon: float, state_names: Sequence[str]) -> dict:
+    """Eigen-decomposition of a Gramian: the directions easiest and hardest to reach.
+
+    An eigenvalue is the squared state distance per unit input energy along its
+    eigenvector (paper 000 section 3.3); the eigenvectors are sign-fixed so that the
+    largest entry is positive.
+    """
+    ev, V = np.linalg.eigh(W)
+    V = V * np.sign(V[np.argmax(np.abs(V), axis=0), range(V.shape[1])])
+    return {
+        "horizon": float(horizon),
+        "matrix": _matrix(W),
+        "eigenvalues": [float(e) for e in ev],
+        "eigenvectors": _matrix(V),  # columns, in the order of the eigenvalues
+        "most_controllable": [state_names[i] for i in np.argsort(-np.abs(V[:, -1]))[:2]]
+        if state_names else [],
+        "condition_number": float(ev[-1] / ev[0]) if ev[0] > 0 else float("inf"),
+    }
+
+
+def discretize_zoh(lin: "Linearization", period: float) -> "Linearization":
+    """Zero-order-hold discretization at ``period``, with Drake's DiscreteTimeApproximation.
+
+    x[k+1] = A_d x[k] + B_d u[k], A_d = e^{A h}, B_d = int_0^h e^{A r} dr B: exact for a
+    linear plant whose input is held over each period (a controller at that rate).
+    """
+    if lin.time_step > 0:
+        raise AnalysisError(
+            f"discretize needs a continuous model; this one is discrete (h = {lin.time_step} s)"
+        )
+    if not np.isfinite(period) or period <= 0:
+        raise AnalysisError(f"discretization period must be a positive time in s, got {period!r}")
+    n, m = lin.B.shape
+    C = lin.C if lin.C is not None else np.zeros((0, n))
+    D = lin.D if lin.D is not None else np.zeros((C.shape[0], m))
+    disc = DiscreteTimeApproximation(LinearSystem(lin.A, lin.B, C, D), period)
+    return Linearization(
+        robot=lin.robot,
+        pivot=lin.pivot,
+        equilibrium=lin.equilibrium,
+        A=np.asarray(disc.A()),
+        B=np.asarray(disc.B()),
+        x0=lin.x0,
+        time_step=period,
+        state_names=lin.state_names,
+        equilibrium_residual=lin.equilibrium_residual,
+        C=np.asarray(disc.C()) if lin.C is not None else None,
+        D=np.asarray(disc.D()) if lin.C is not None else None,
+        sensors=lin.sensors,
+        output_names=lin.output_names,
+    )
+
+
+def discretization_summary(disc: "Linearization") -> dict:
+    return {
+        "period": disc.time_step,
+        "method": "zero-order hold (Drake DiscreteTimeApproximation)",
+        "A_d": _matrix(disc.A),
+        "B_d": _matrix(disc.B),
+        "eigenvalues_z": [[float(z.real), float(z.imag)] for z in _sorted(np.linalg.eigvals(disc.A))],
+        "controllability_rank": int(disc.controllability_rank()),
+    }
 
 
 def _sorted(ev: np.ndarray) -> np.ndarray:
@@ -174,6 +341,130 @@ def pbh_uncontrollable(
     return out
 
 
+def _cluster_eigenvalues(ev: np.ndarray, tol: float) -> List[tuple]:
+    """Group numerically equal eigenvalues: [(mean, multiplicity)], sorted by real part.
+
+    A Jordan block (an angle and its rate at a neutral equilibrium) splits into roots
+    ~sqrt(eps |A|) apart; they are one eigenvalue for the PBH test.
+    """
+    left = list(_sorted(ev))
+    out = []
+    while left:
+        e = left.pop(0)
+        group = [e] + [f for f in left if abs(f - e) <= tol]
+        left = [f for f in left if abs(f - e) > tol]
+        out.append((complex(np.mean(group)), len(group)))
+    return out
+
+
+# Relative tolerance of the PBH rank.  Exactly uncontrollable modes give sigma_min ~1e-16;
+# the weakest controllable ones (the cube pressed on the floor, discrete plant) ~1e-11.
+PBH_RTOL = 1e-13
+
+
+def pbh_table(
+    A: np.ndarray, B: np.ndarray, time_step: float = 0.0, rtol: float = PBH_RTOL
+) -> List[dict]:
+    """The Popov-Belevitch-Hautus test at each distinct eigenvalue lambda of A.
+
+    rank [lambda I - A, B] < n exactly when the mode at lambda is uncontrollable; the
+    deficiency is the number of independent uncontrollable eigenvectors there.  Columns
+    are scaled as in ``controllable_basis`` (A by |A|, each input on its own), and
+    ``sigma_min`` is the smallest singular value of the scaled matrix, a measure of how
+    weakly a mode is controllable.  Eigenvalues are listed in continuous time (s = log z
+    / h for a discrete model) with their algebraic multiplicity.
+    """
+    n = A.shape[0]
+    norm_A = max(np.linalg.norm(A, 2), 1e-300)
+    cols = np.linalg.norm(B, axis=0)
+    Bs = B[:, cols > 0] / cols[cols > 0]
+    ev = np.linalg.eigvals(A)
+    out = []
+    for lam, mult in _cluster_eigenvalues(ev, tol=1e-6 * max(1.0, norm_A)):
+        M = np.hstack([(lam * np.eye(n) - A) / norm_A, Bs])
+        sv = np.linalg.svd(M, compute_uv=False)
+        rank = int(np.sum(sv > rtol * sv[0]))
+        ct = np.log(lam) / time_step if time_step > 0 else lam
+        out.append({
+            "eigenvalue": [float(ct.real), float(ct.imag)],
+            "multiplicity": mult,
+            "pbh_rank": rank,
+            "deficiency": n - rank,
+            "sigma_min": float(sv[n - 1] / sv[0]),
+            "controllable": rank == n,
+        })
+    return out
+
+
+# Sensor sets for observability, linearized through Drake's own sensor systems.  "imu"
+# is every IMU of the robot spec; the encoder reads each wheel's angle and speed
+# relative to the body (paper 000 section 2.3, paper 001 section V).
+SENSOR_SETS = {
+    "accelerometer": ("accelerometer",),
+    "gyroscope": ("gyroscope",),
+    "imu": ("accelerometer", "gyroscope"),
+    "encoder_angle": ("encoder_angle",),
+    "encoder_speed": ("encoder_speed",),
+    "encoder": ("encoder_angle", "encoder_speed"),
+}
+
+
+def _expand_sensors(sensors: Sequence[str]) -> List[str]:
+    parts: List[str] = []
+    for name in sensors:
+        if name not in SENSOR_SETS:
+            raise AnalysisError(f"unknown sensor {name!r}; choose from {sorted(SENSOR_SETS)}")
+        parts += [p for p in SENSOR_SETS[name] if p not in parts]
+    return parts
+
+
+def _add_measurements(builder: DiagramBuilder, cube: CubePlant, parts: Sequence[str]):
+    """Ideal measurements of ``parts`` as one exported vector; returns its names."""
+    from .sensors import mount_pose
+
+    plant = cube.plant
+    if ("accelerometer" in parts or "gyroscope" in parts) and not cube.robot.imus:
+        raise AnalysisError(f"robot {cube.robot.name!r} has no IMU in its spec (imus: [])")
+    ports, names = [], []
+    for mount in cube.robot.imus:
+        X_BS = mount_pose(mount)
+        if "accelerometer" in parts:
+            acc = builder.AddSystem(Accelerometer(cube.body, X_BS, plant.gravity_field().gravity_vector()))
+            builder.Connect(plant.get_body_poses_output_port(), acc.get_body_poses_input_port())
+            builder.Connect(plant.get_body_spatial_velocities_output_port(), acc.get_body_velocities_input_port())
+            builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                            acc.get_body_accelerations_input_port())
+            ports.append(acc.get_measurement_output_port())
+            names += [f"{mount.name}.accel_{a}" for a in "xyz"]
+        if "gyroscope" in parts:
+            gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
+            builder.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
+            builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
+            ports.append(gyro.get_measurement_output_port())
+            names += [f"{mount.name}.gyro_{a}" for a in "xyz"]
+    nq = plant.num_positions()
+    rows = []
+    for j in cube.wheel_joints:
+        if "encoder_angle" in parts:
+            rows.append(j.position_start())
+            names.append(f"{j.name()}.angle")
+    for j in cube.wheel_joints:
+        if "encoder_speed" in parts:
+            rows.append(nq + j.velocity_start())
+            names.append(f"{j.name()}.speed")
+    if rows:
+        select = np.zeros((len(rows), plant.num_multibody_states()))
+        select[range(len(rows)), rows] = 1.0
+        enc = builder.AddSystem(MatrixGain(select))
+        builder.Connect(plant.get_state_output_port(), enc.get_input_port())
+        ports.append(enc.get_output_port())
+    mux = builder.AddSystem(Multiplexer([p.size() for p in ports]))
+    for i, p in enumerate(ports):
+        builder.Connect(p, mux.get_input_port(i))
+    builder.ExportOutput(mux.get_output_port(), "measurements")
+    return names
+
+
 def _state_names(cube: CubePlant) -> List[str]:
     plant = cube.plant
     try:
@@ -188,12 +479,16 @@ def linearize(
     equilibrium: str,
     time_step: Optional[float] = None,
     joint_damping: bool = True,
+    sensors: Sequence[str] = (),
 ) -> Linearization:
     """Drake's Linearize of the plant at a named equilibrium, input = motor torques.
 
     ``time_step`` None picks a continuous plant, except for ``lying`` on the hinge,
-    which rests on a joint limit that only a discrete plant enforces.
+    which rests on a joint limit that only a discrete plant enforces.  ``sensors``
+    (names from ``SENSOR_SETS``) adds y = C x + D u, the ideal measurements through
+    Drake's Accelerometer, Gyroscope and the encoder's joint readings.
     """
+    parts = _expand_sensors(sensors)
     if time_step is None:
         time_step = DEFAULT_DISCRETE_STEP if (pivot, equilibrium) == ("hinge", "lying") else 0.0
     config = PlantConfig(
@@ -202,7 +497,11 @@ def linearize(
         joint_damping=joint_damping,
         use_sampled_output_ports=False,
     )
-    diagram, cube = build_cube_diagram(robot, config)
+    builder = DiagramBuilder()
+    cube = add_cube_plant(builder, robot, config)
+    builder.ExportInput(cube.plant.get_actuation_input_port(), "actuation")
+    output_names = _add_measurements(builder, cube, parts) if parts else []
+    diagram = builder.Build()
     # Validates the name before any work.
     equilibrium_pose(cube, equilibrium)
     context = diagram.CreateDefaultContext()
@@ -225,7 +524,9 @@ def linearize(
             diagram,
             context,
             input_port_index=diagram.get_input_port(0).get_index(),
-            output_port_index=OutputPortSelection.kNoOutput,
+            output_port_index=(
+                diagram.get_output_port(0).get_index() if parts else OutputPortSelection.kNoOutput
+            ),
             equilibrium_check_tolerance=1e-6,
         )
     except RuntimeError as e:
@@ -243,6 +544,10 @@ def linearize(
         time_step=time_step,
         state_names=_state_names(cube),
         equilibrium_residual=residual,
+        C=np.asarray(lin.C()) if parts else None,
+        D=np.asarray(lin.D()) if parts else None,
+        sensors=list(sensors),
+        output_names=output_names,
     )
 
 

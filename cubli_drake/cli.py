@@ -17,6 +17,21 @@ def _robot_arg(value: str) -> str:
     return value  # resolved (and validated, with a named error) by load_robot
 
 
+def _sensor_list(value: str) -> tuple:
+    """``--sensors imu,encoder`` -> ("imu", "encoder"); unknown names are refused here."""
+    import argparse
+
+    from .analysis import SENSOR_SETS
+
+    names = tuple(v.strip() for v in value.split(",") if v.strip())
+    bad = [n for n in names if n not in SENSOR_SETS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"--sensors {value!r}: unknown {bad or 'empty'}; choose from {', '.join(sorted(SENSOR_SETS))}"
+        )
+    return names
+
+
 def cmd_list(args) -> int:
     from .robots import ROBOT_IDS, load_robot
     from .plant import EQUILIBRIA
@@ -56,8 +71,18 @@ def cmd_analyze(args) -> int:
         args.equilibrium,
         time_step=args.time_step,
         joint_damping=not args.no_damping,
+        sensors=args.sensors,
     )
     out = lin.summary()
+    if args.gramian_horizon is not None:
+        from .analysis import gramian_summary
+
+        W = lin.controllability_gramian(args.gramian_horizon)
+        out["controllability_gramian"] = gramian_summary(W, args.gramian_horizon, lin.state_names)
+    if args.discretize is not None:
+        from .analysis import discretization_summary
+
+        out["discretization"] = discretization_summary(lin.discretize(args.discretize))
     out["wall_time_s"] = time.perf_counter() - start
     if args.json:
         print(json.dumps(out))
@@ -69,11 +94,34 @@ def cmd_analyze(args) -> int:
     print("  open-loop eigenvalues (1/s):")
     for re_, im in out["open_loop_eigenvalues"]:
         print(f"    {re_:+12.6f} {im:+12.6f}j")
+    print("  PBH test per eigenvalue (rank [sI - A, B]):")
+    for p in out["pbh"]:
+        verdict = "controllable" if p["controllable"] else f"UNCONTROLLABLE (deficiency {p['deficiency']})"
+        print(f"    s = {p['eigenvalue'][0]:+12.6f}{p['eigenvalue'][1]:+.6f}j  x{p['multiplicity']}  "
+              f"rank {p['pbh_rank']}  sigma_min {p['sigma_min']:.1e}  {verdict}")
     if out["uncontrollable_modes"]:
-        print("  uncontrollable modes (PBH):")
+        print("  uncontrollable modes (Kalman decomposition):")
         for m in out["uncontrollable_modes"]:
             print(f"    s = {m['eigenvalue'][0]:+.6f}{m['eigenvalue'][1]:+.6f}j  "
                   f"mostly {', '.join(m.get('dominant_states', []))}")
+    if "observability_rank" in out:
+        print(f"  observability rank   {out['observability_rank']} with {', '.join(out['sensors'])}")
+        for m in out["unobservable_modes"]:
+            print(f"    unobservable s = {m['eigenvalue'][0]:+.6f}{m['eigenvalue'][1]:+.6f}j  "
+                  f"mostly {', '.join(m.get('dominant_states', []))}")
+    if "controllability_gramian" in out:
+        g = out["controllability_gramian"]
+        print(f"  controllability Gramian over {g['horizon']} s: eigenvalues "
+              f"{', '.join(f'{e:.4g}' for e in g['eigenvalues'])}; most controllable "
+              f"{', '.join(g['most_controllable'])}")
+    if "discretization" in out:
+        d = out["discretization"]
+        print(f"  zero-order hold at {d['period']} s: A_d =")
+        for row in d["A_d"]:
+            print("    " + " ".join(f"{v:+11.5g}" for v in row))
+        print("  B_d =")
+        for row in d["B_d"]:
+            print("    " + " ".join(f"{v:+11.5g}" for v in row))
     return 0
 
 
@@ -272,6 +320,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plant time step [s]; default continuous (discrete for hinge lying)")
     s.add_argument("--no-damping", action="store_true",
                    help="drop the spec's pivot and wheel viscous friction")
+    s.add_argument("--sensors", type=_sensor_list, default=(),
+                   help="observability with these sensors, comma separated: "
+                        "accelerometer, gyroscope, imu, encoder_angle, encoder_speed, encoder")
+    s.add_argument("--gramian-horizon", type=float, default=None, metavar="T",
+                   help="finite-horizon controllability Gramian over T seconds")
+    s.add_argument("--discretize", type=float, default=None, metavar="H",
+                   help="zero-order-hold discretization at period H seconds (e.g. 0.005)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_analyze)
 

@@ -40,6 +40,23 @@ def test_analyze_json_corner_reports_uncontrollable_momentum():
     assert len(out["open_loop_eigenvalues"]) == 12
 
 
+def test_analyze_sensors_gramian_and_discretization():
+    out = json.loads(run("analyze", "--robot", "cube1d", "--pivot", "hinge", "--equilibrium", "upright",
+                         "--sensors", "gyroscope", "--gramian-horizon", "0.2",
+                         "--discretize", "0.005", "--json").stdout)
+    assert out["observability_rank"] == 3
+    assert out["unobservable_modes"][0]["dominant_states"] == ["wheel_joint_q"]
+    assert [p["controllable"] for p in out["pbh"]] == [True] * 4
+    assert out["controllability_gramian"]["most_controllable"][0] == "wheel_joint_w"
+    # z = e^{s h} for the unstable pole: the ZOH model keeps the plant's physics.
+    s_max = max(re for re, _ in out["open_loop_eigenvalues"])
+    z_max = max(re for re, _ in out["discretization"]["eigenvalues_z"])
+    assert z_max == pytest.approx(math.exp(s_max * 0.005), rel=1e-9)
+    bad = run("analyze", "--robot", "cube1d", "--pivot", "hinge", "--equilibrium", "upright",
+              "--sensors", "imu,lidar", check=False)
+    assert bad.returncode == 2 and "'imu,lidar'" in bad.stderr and "lidar" in bad.stderr
+
+
 def test_analyze_bad_robot_is_a_clear_error():
     proc = run("analyze", "--robot", "cubli_mars", "--pivot", "ball",
                "--equilibrium", "corner", "--json", check=False)
