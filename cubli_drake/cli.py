@@ -212,7 +212,7 @@ def cmd_sysid(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import RPM, jump_threshold
+    from .sweep import jump_threshold
 
     result = jump_threshold(args.robot, args.brake, processes=args.processes,
                             progress=not args.json or args.progress, scheduler=args.scheduler)

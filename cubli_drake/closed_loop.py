@@ -564,7 +564,6 @@ def _drake_steps(spec, pivot, equilibrium, s, lin, P, Dc, Dw, S, T, d, where):
     # The motor reads the wheel speed at the start of each plant step (explicit).
     Ah = disc.A + disc.B @ P @ Dw @ S
     Bh = disc.B @ P @ Dc
-    n = Ah.shape[0]
     Phi = np.linalg.matrix_power(Ah, m)
     G1 = np.zeros_like(Bh)
     G0 = np.zeros_like(Bh)

@@ -11,7 +11,7 @@ from typing import Optional
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput

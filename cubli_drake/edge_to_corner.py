@@ -16,8 +16,6 @@ This is not yet a supervisor mode: the start is the edge at rest, not edge balan
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from .events import IDEAL_DAMPING
 
 

@@ -93,16 +93,15 @@ from __future__ import annotations
 
 import copy
 import math
-import multiprocessing
-import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from .parallel import JobRunner
 
 SOLVER_PREFERENCE = ("Clarabel", "CSDP", "SCS")
 _SOLVER_CLASSES = {"Clarabel": "ClarabelSolver", "CSDP": "CsdpSolver", "SCS": "ScsSolver"}
@@ -754,36 +753,6 @@ def _run_job(args) -> Run:
                float(out["max_tilt_deg"]))
 
 
-class _Pool:
-    """A spawn-context process pool (fork of Drake's threaded parent can deadlock), kept
-    for a whole sweep; in-process runs for one process."""
-
-    def __init__(self, processes: Optional[int]):
-        self.processes = max(1, processes or os.cpu_count() or 1)
-        self._pool = None
-
-    def __enter__(self):
-        if self.processes > 1:
-            ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx)
-        return self
-
-    def __exit__(self, *exc):
-        if self._pool is not None:
-            self._pool.shutdown()
-
-    def map(self, jobs, progress: bool = False, label: str = "") -> List[Run]:
-        it = map(_run_job, jobs) if self._pool is None else self._pool.map(_run_job, jobs)
-        out = []
-        for k, r in enumerate(it, 1):
-            out.append(r)
-            if progress and label:
-                print(f"\r[roa] {label}: {k}/{len(jobs)}", end="", file=sys.stderr, flush=True)
-        if progress and label:
-            print(file=sys.stderr, flush=True)
-        return out
-
-
 def empirical_roa(scenario, resolution_deg: float = 0.1, grid_deg: Optional[Sequence[float]] = None,
                   processes: Optional[int] = None, progress: bool = False) -> EmpiricalRoa:
     """The largest initial tilt (at rest) from which the scenario's diagram recovers.
@@ -801,19 +770,19 @@ def empirical_roa(scenario, resolution_deg: float = 0.1, grid_deg: Optional[Sequ
     except NotImplementedError:
         pass
     grid = sorted(grid_deg) if grid_deg is not None else list(np.arange(5.0, floor - 1e-9, 5.0))
-    with _Pool(processes) as pool:
-        runs = pool.map([(s, g, 0.0) for g in grid], progress, f"{s.name}: grid of {len(grid)} tilts")
+    with JobRunner(processes, progress=progress) as pool:
+        runs = pool.map(_run_job, [(s, g, 0.0) for g in grid], f"{s.name}: grid of {len(grid)} tilts")
         lo, hi = _bracket(runs)
         _report(progress, f"{s.name}: grid bracket [{lo:.2f}, {hi:.2f}] deg")
         k = 0
         while math.isfinite(hi) and hi - lo > resolution_deg + 1e-9:
-            pts = np.linspace(lo, hi, pool.processes + 2)[1:-1]
-            runs += pool.map([(s, float(p), 0.0) for p in pts])
+            pts = np.linspace(lo, hi, pool.workers + 2)[1:-1]
+            runs += pool.map(_run_job, [(s, float(p), 0.0) for p in pts], f"{s.name}: round {k + 1}")
             lo, hi = _bracket(runs)
             k += 1
             _report(progress, f"{s.name}: bisection round {k}: [{lo:.3f}, {hi:.3f}] deg")
     odd = sorted(r.tilt_deg for r in runs if r.balanced and r.tilt_deg > hi)
-    return EmpiricalRoa(s.name, lo, hi, resolution_deg, runs, odd, pool.processes,
+    return EmpiricalRoa(s.name, lo, hi, resolution_deg, runs, odd, pool.workers,
                         time.perf_counter() - t0)
 
 
@@ -902,9 +871,9 @@ def plot_roa_slice(result: RoaResult, path=DEFAULT_FIGURE,
 
     if runs is None:
         s = _sweep_scenario(_as_scenario(result.source))
-        with _Pool(processes) as pool:
-            runs = pool.map([(s, float(t), float(r)) for r in rates for t in tilts_deg],
-                            progress, "figure grid")
+        with JobRunner(processes, progress=progress) as pool:
+            runs = pool.map(_run_job, [(s, float(t), float(r)) for r in rates for t in tilts_deg],
+                            "figure grid")
     runs = [r if isinstance(r, Run) else Run(**r) for r in runs]
     cert = result.certificate
     floor = math.degrees(cert.loop.model.lying_angle)

@@ -31,7 +31,7 @@ from typing import List, Optional
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain, RandomSource
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 

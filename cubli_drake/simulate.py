@@ -129,7 +129,6 @@ def set_initial_state(sd: ScenarioDiagram, context) -> None:
 def simulate(s: Scenario, meshcat=None, progress: bool = False) -> SimulationResult:
     """Build, initialize and run the scenario; ``progress`` prints to stderr."""
     sd = build_scenario_diagram(s, meshcat)
-    cube, plant = sd.cube, sd.cube.plant
     simulator = Simulator(sd.diagram)
     context = simulator.get_mutable_context()
     sd.diagram.SetRandomContext(context, RandomGenerator(s.sensors.seed))  # then the state

@@ -8,14 +8,10 @@ the plant's own inertias, is the closed form for the ideal (impulsive) brake:
 
   w_w = sqrt((2 - sqrt 2) I_C^O g (m l) ) / I_W,   I_C^O about the axle, wheel rigid.
 
-Runs go to a process pool on all local cores.
+Runs go to all local cores, or to a Dask cluster (``cubli_drake.parallel``).
 """
 
 import math
-import multiprocessing
-import os
-import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
@@ -124,57 +120,44 @@ def jump_threshold(robot: str = "cube1d", brake: str = "ideal", speeds: Optional
 
     ``speeds`` [rad/s] default: 0.6 to 1.4 times eq. (23)'s value.  ``processes``: the
     pool size (default: all local cores).  ``scheduler``: the address of a Dask
-    distributed scheduler; the same jobs then run on that cluster.
+    distributed scheduler; the same jobs then run on that cluster.  The refinement
+    narrows the bracket to 1 / 2^bisections of the grid step, splitting it among all
+    workers at once (k-section), so more workers take fewer rounds.
     """
+    from .parallel import JobRunner
+
     if brake not in ("ideal", "modelled"):
         raise ValueError(f"brake: {brake!r} is not 'ideal' or 'modelled'")
+    if bisections < 0:
+        raise ValueError(f"bisections must be >= 0, got {bisections!r}")
     w23 = eq23_threshold(robot)
     grid = list(speeds) if speeds is not None else list(np.linspace(0.6, 1.4, 9) * w23)
+    if not grid or min(grid) <= 0:
+        raise ValueError(f"speeds must be positive rad/s values, got {grid!r}")
     result = ThresholdResult(robot=robot, brake=brake, closed_form=w23)
-    run_many = _dask_map(scheduler) if scheduler else _pool_map(processes or os.cpu_count() or 1)
-    runs = run_many([(robot, brake, w) for w in grid])
-    result.runs.extend(runs)
-    _report(progress, f"grid of {len(grid)} done")
-    up = sorted(r.speed for r in runs if r.reached_upright)
-    down = sorted(r.speed for r in runs if not r.reached_upright)
-    if not up or not down:
-        return result
-    lo, hi = max(s for s in down if s < up[0]), up[0]
-    for i in range(bisections):
-        mid = 0.5 * (lo + hi)
-        (r,) = run_many([(robot, brake, mid)])
-        result.runs.append(r)
-        lo, hi = (lo, mid) if r.reached_upright else (mid, hi)
-        _report(progress, f"bisection {i + 1}/{bisections}: {mid * RPM:.1f} rpm")
+    with JobRunner(processes, scheduler, progress) as runner:
+        result.runs.extend(runner.map(_job, [(robot, brake, w) for w in grid],
+                                      label=f"jump-threshold grid ({runner.workers} workers)"))
+        bracket = _bracket(result.runs)
+        if bracket is None:
+            return result
+        lo, hi = bracket
+        target = (hi - lo) / 2.0**bisections
+        k = 0
+        while hi - lo > target * (1 + 1e-9):
+            k += 1
+            pts = list(np.linspace(lo, hi, runner.workers + 2)[1:-1])
+            result.runs.extend(runner.map(_job, [(robot, brake, w) for w in pts],
+                                          label=f"refinement {k}: {lo * RPM:.1f}-{hi * RPM:.1f} rpm"))
+            lo, hi = _bracket(result.runs)
     result.threshold = 0.5 * (lo + hi)
     return result
 
 
-def _report(progress: bool, text: str) -> None:
-    if progress:
-        print(f"[sweep] {text}", file=sys.stderr, flush=True)
-
-
-def _pool_map(processes: int):
-    def run(jobs):
-        if processes <= 1 or len(jobs) == 1:
-            return [_job(j) for j in jobs]
-        # spawn, not fork: the parent runs Drake's threads, and fork() of a threaded
-        # process can deadlock (Python 3.12 warns about it).
-        ctx = multiprocessing.get_context("spawn")
-        # One BLAS thread per worker: numpy's OpenBLAS threads fight the other worker for
-        # the cores (measured: 10-36 % more runs per second; benchmarks/README.md).
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
-        with ProcessPoolExecutor(max_workers=min(processes, len(jobs)), mp_context=ctx) as pool:
-            return list(pool.map(_job, jobs))
-    return run
-
-
-def _dask_map(address: str):
-    def run(jobs):
-        from dask.distributed import Client  # optional dependency
-
-        with Client(address) as client:
-            return client.gather(client.map(_job, jobs))
-    return run
+def _bracket(runs: Sequence[JumpRun]):
+    """(fastest speed that falls back, slowest that gets up above it), or None."""
+    up = sorted(r.speed for r in runs if r.reached_upright)
+    down = [r.speed for r in runs if not r.reached_upright and up and r.speed < up[0]]
+    if not up or not down:
+        return None
+    return max(down), up[0]

@@ -1095,19 +1095,10 @@ def run_sysid(
           for _ in range(realizations)]
     total_periods = transient_periods + periods
     jobs = [(s, m, total_periods, seed + 1000 * i, settle_s, transient_periods) for i, m in enumerate(ms)]
-    if workers > 1 and realizations > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+    from .parallel import run_parallel
 
-        ctx = multiprocessing.get_context("spawn")  # fork of Drake's threads can deadlock
-        with ProcessPoolExecutor(max_workers=min(workers, realizations), mp_context=ctx) as ex:
-            runs = list(ex.map(_realization_job, jobs))
-    else:
-        runs = []
-        for i, job in enumerate(jobs):
-            if progress:
-                print(f"[sysid] realization {i + 1}/{realizations}", file=sys.stderr, flush=True)
-            runs.append(_realization_job(job))
+    runs = run_parallel(_realization_job, jobs, processes=max(1, min(workers, realizations)),
+                        progress=progress, label=f"sysid: {realizations} realizations")
     N = ms[0].samples_per_period
     lines = np.concatenate([[0], ms[0].lines]) if dc_offset != 0 else ms[0].lines
     frf = estimate_frf(np.array([r.r for r in runs]), np.array([r.u for r in runs]),

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.primitives import ConstantVectorSource
 
 from cubli_drake import physics
 from cubli_drake.drop import simulate_drop

@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
 
-from cubli_drake.control.lqr import LqrController, LqrWeights, design_lqr
+from cubli_drake.control.lqr import LqrWeights, design_lqr
 from cubli_drake.control.pid import ParallelPid, ParallelPidGains, PidGains
 from cubli_drake.scenario import ScenarioError, diagrams_dir, load_scenario
 from cubli_drake.simulate import simulate
@@ -106,7 +105,6 @@ def test_pid_terms_antiwindup_and_fall_latch():
     for _ in range(400):  # saturated: the integral stops growing
         u = _pid_tick(pid, ctx, 0.2, 0.0)
     assert u == pytest.approx(0.3)
-    s_theta = ctx.get_discrete_state(1).value()[0] if False else None
     u_back = _pid_tick(pid, ctx, -0.05, 0.0)
     assert u_back < 0.3  # unwinds at once, no stored windup
     # past 39 deg the output latches to zero

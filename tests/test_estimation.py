@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.systems.framework import DiagramBuilder
 
 from cubli_drake.estimation import (
     Ahrs,

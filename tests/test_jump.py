@@ -1,7 +1,6 @@
 """Brake and jump-up (paper 000 sections 2.2, 3.5, 4): momentum transfer, threshold,
 the full spin-brake-fly-catch-balance sequence, and failure handling."""
 
-import copy
 import math
 
 import numpy as np

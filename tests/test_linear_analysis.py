@@ -2,8 +2,6 @@
 discretization (issue #6), each against a second method or a physical fact, and paper
 000's printed eqs. (13)-(15) and (18) against the plant."""
 
-import math
-
 import numpy as np
 import pytest
 import scipy.integrate

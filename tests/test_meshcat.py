@@ -3,9 +3,7 @@ of the exported HTML in headless Chromium, which .ci/run installs)."""
 
 import shutil
 import subprocess
-import sys
 
-import numpy as np
 import pytest
 
 from cubli_drake.scenario import diagrams_dir, load_scenario

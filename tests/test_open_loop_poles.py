@@ -90,7 +90,6 @@ def test_corner_uncontrollable_mode_is_vertical_angular_momentum():
     names = lin.state_names
     vel = [i for i, n in enumerate(names) if n.endswith(("_wx", "_wy", "_wz", "_w"))]
     assert np.linalg.norm(w[vel]) > 0.99 * np.linalg.norm(w)
-    mp = mass_properties("cubli_usp")
     from cubli_drake.plant import PlantConfig, build_cube_diagram, set_equilibrium
     from cubli_drake import physics
 

@@ -7,7 +7,6 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from cubli_drake.plant import (
-    EQUILIBRIA,
     PIVOTS,
     PlantConfig,
     PlantConfigError,

@@ -1,6 +1,5 @@
 """IMU and encoder models: sign convention, noise statistics, errors, validation."""
 
-import dataclasses
 import math
 
 import numpy as np

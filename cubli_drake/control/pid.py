@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..robots import load_robot
-from .base import DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, check_positive, hinge_angle_and_rate
+from .base import DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, hinge_angle_and_rate
 
 
 @dataclass

@@ -1,0 +1,154 @@
+"""Run independent simulations in parallel: all local cores, or a Dask cluster.
+
+``JobRunner(processes, scheduler)`` is one interface for both, so a sweep that outgrows
+one machine changes a flag (``--scheduler tcp://host:8786``), not code:
+
+    with JobRunner(processes=None) as runner:          # every local core
+        results = runner.map(simulate_one, jobs, label="tilts")
+
+Local runs use a spawn-context process pool (fork() of a parent running Drake's threads
+can deadlock) kept open for the runner's life, so repeated ``map`` calls (a bisection)
+pay the worker start-up once.  ``scheduler`` sends the same jobs to a running Dask
+distributed scheduler (the optional ``dask[distributed]`` dependency).  ``map`` returns
+results in job order and draws a progress bar on stderr.
+"""
+
+import multiprocessing
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Callable, List, Optional, Sequence, TextIO
+
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+class ParallelError(RuntimeError):
+    """The cluster cannot be reached or used; the message names the address."""
+
+
+class ProgressBar:
+    """``[label] |#######-------|  7/12  3.1 s, ~2.2 s left`` on stderr.
+
+    On a terminal it redraws one line; in a log (not a TTY) it writes a line at each
+    tenth of the work, so a CI log stays short.
+    """
+
+    def __init__(self, total: int, label: str, stream: Optional[TextIO] = None, width: int = 24):
+        self.total, self.label, self.width = max(1, total), label, width
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.done = 0
+        self._t0 = time.perf_counter()
+        self._last_tenth = -1
+
+    def line(self) -> str:
+        frac = self.done / self.total
+        fill = int(round(frac * self.width))
+        elapsed = time.perf_counter() - self._t0
+        eta = f", ~{elapsed / frac - elapsed:.1f} s left" if 0 < frac < 1 else ""
+        return (f"[{self.label}] |{'#' * fill}{'-' * (self.width - fill)}| "
+                f"{self.done:>{len(str(self.total))}}/{self.total}  {elapsed:.1f} s{eta}")
+
+    def update(self, n: int = 1) -> None:
+        self.done = min(self.total, self.done + n)
+        if self.tty:
+            end = "\n" if self.done == self.total else ""
+            print("\r" + self.line(), end=end, file=self.stream, flush=True)
+            return
+        tenth = (10 * self.done) // self.total
+        if tenth != self._last_tenth:
+            self._last_tenth = tenth
+            print(self.line(), file=self.stream, flush=True)
+
+
+class JobRunner:
+    """Map a picklable module-level function over jobs on local processes or Dask."""
+
+    def __init__(self, processes: Optional[int] = None, scheduler: Optional[str] = None,
+                 progress: bool = False):
+        if processes is not None and (not isinstance(processes, int) or processes < 1):
+            raise ValueError(f"processes must be a positive integer, got {processes!r}")
+        self.scheduler = scheduler
+        self.processes = processes or os.cpu_count() or 1
+        self.progress = progress
+        self._pool = None
+        self._client = None
+
+    @property
+    def workers(self) -> int:
+        """How many jobs run at once."""
+        if self._client is not None:
+            return max(1, sum(w.get("nthreads", 1)
+                              for w in self._client.scheduler_info()["workers"].values()))
+        return self.processes
+
+    def __enter__(self) -> "JobRunner":
+        if self.scheduler:
+            self._client = _connect(self.scheduler)
+        elif self.processes > 1:
+            # One BLAS thread per worker: numpy's OpenBLAS threads fight the other workers
+            # for the cores (measured: 10-36 % more runs per second; benchmarks/README.md).
+            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+                os.environ.setdefault(var, "1")
+            ctx = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    def map(self, fn: Callable, jobs: Sequence, label: str = "") -> List:
+        """``[fn(j) for j in jobs]``, in parallel, in order; a bar if ``progress``."""
+        jobs = list(jobs)
+        bar = ProgressBar(len(jobs), label or getattr(fn, "__name__", "jobs")) if self.progress else None
+        out: List = [None] * len(jobs)
+        if self._client is not None:
+            from dask.distributed import as_completed as dask_completed
+
+            futures = self._client.map(fn, jobs, pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            for f in dask_completed(futures):
+                out[index[f.key]] = f.result()
+                if bar:
+                    bar.update()
+            return out
+        if self._pool is None or len(jobs) == 1:
+            for i, j in enumerate(jobs):
+                out[i] = fn(j)
+                if bar:
+                    bar.update()
+            return out
+        futures = {self._pool.submit(fn, j): i for i, j in enumerate(jobs)}
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            if bar:
+                bar.update()
+        return out
+
+
+def _connect(address: str):
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ParallelError(
+            f"scheduler {address!r}: Dask is not installed; pip install 'cubli-drake[dask]'"
+        ) from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise ParallelError(
+            f"scheduler {address!r}: could not connect within {SCHEDULER_TIMEOUT_S:.0f} s ({e})"
+        ) from None
+
+
+def run_parallel(fn: Callable, jobs: Sequence, processes: Optional[int] = None,
+                 scheduler: Optional[str] = None, progress: bool = False, label: str = "") -> List:
+    """One-shot ``JobRunner(...).map(fn, jobs)``."""
+    with JobRunner(processes, scheduler, progress) as runner:
+        return runner.map(fn, jobs, label)

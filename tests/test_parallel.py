@@ -1,0 +1,73 @@
+"""Parallel sweeps: local process pool and a Dask LocalCluster give the same answers as a
+serial run, in job order; a bad scheduler address is a named error; the progress bar."""
+
+import io
+import math
+
+import pytest
+
+from cubli_drake import parallel
+from cubli_drake.parallel import JobRunner, ParallelError, ProgressBar, run_parallel
+from cubli_drake.sweep import RPM, jump_threshold
+
+
+def test_local_pool_keeps_job_order():
+    jobs = list(range(12, 0, -1))
+    assert run_parallel(math.factorial, jobs, processes=2) == [math.factorial(j) for j in jobs]
+
+
+def test_processes_must_be_positive():
+    with pytest.raises(ValueError, match="processes must be a positive integer, got 0"):
+        JobRunner(processes=0)
+
+
+def test_dask_local_cluster_runs_the_same_sweep_as_the_local_pool():
+    """The jump-threshold sweep on a 2-worker Dask LocalCluster (processes, like remote
+    machines) against the same sweep on the local pool: identical runs and threshold."""
+    distributed = pytest.importorskip("dask.distributed")
+    w0 = 280.0  # rad/s; brackets eq. (23)'s 273 rad/s (2607 rpm) for cube1d
+    speeds = [0.9 * w0, 1.0 * w0, 1.1 * w0]
+    local = jump_threshold("cube1d", "ideal", speeds=speeds, processes=2, bisections=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = jump_threshold("cube1d", "ideal", speeds=speeds, bisections=2,
+                                scheduler=cluster.scheduler_address)
+    assert [r.speed for r in remote.runs] == [r.speed for r in local.runs]
+    assert [r.max_tilt for r in remote.runs] == pytest.approx([r.max_tilt for r in local.runs], abs=1e-12)
+    assert remote.threshold == pytest.approx(local.threshold, rel=1e-12)
+    # The sweep brackets eq. (23) to within the ideal brake's known offset (test_jump.py).
+    assert abs(remote.threshold / remote.closed_form - 1.0) < 0.02, remote.threshold * RPM
+
+
+def test_unreachable_scheduler_is_a_named_error(monkeypatch):
+    pytest.importorskip("dask.distributed")
+    monkeypatch.setattr(parallel, "SCHEDULER_TIMEOUT_S", 1.0)
+    with pytest.raises(ParallelError, match="tcp://127.0.0.1:9"):
+        with JobRunner(scheduler="tcp://127.0.0.1:9"):
+            pass
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_redraws_one_line_on_a_terminal():
+    out = _Tty()
+    bar = ProgressBar(4, "sweep", stream=out, width=8)
+    for _ in range(4):
+        bar.update()
+    text = out.getvalue()
+    assert text.count("\r") == 4 and text.endswith("\n")
+    assert "[sweep] |########| 4/4" in text
+    assert "|####----| 2/4" in text and "s left" in text
+
+
+def test_progress_bar_in_a_log_writes_a_line_per_tenth():
+    out = io.StringIO()
+    bar = ProgressBar(100, "roa", stream=out)
+    for _ in range(100):
+        bar.update()
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 11  # 0/10 ... 10/10
+    assert lines[-1].startswith("[roa] |" + "#" * 24 + "| 100/100")
