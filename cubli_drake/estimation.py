@@ -40,11 +40,24 @@ E_Z = np.array([0.0, 0.0, 1.0])
 # ----------------------------------------------------------------- quaternion helpers
 
 
-def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def cross3(a, b) -> np.ndarray:
+    """a x b of 3-vectors; 10x cheaper than np.cross on 3-vectors (benchmarks/README.md),
+    which matters in code that runs at every controller tick."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def quat_multiply(p, q) -> np.ndarray:
     """Hamilton product p (x) q of [w, x, y, z] quaternions (paper 003 eq. 13)."""
-    pw, pv = p[0], p[1:]
-    qw, qv = q[0], q[1:]
-    return np.concatenate([[pw * qw - pv @ qv], pw * qv + qw * pv + np.cross(pv, qv)])
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return np.array([
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    ])
 
 
 def quat_to_rotation(q: np.ndarray) -> np.ndarray:
@@ -162,6 +175,11 @@ class TiltFusion(LeafSystem):
     def measure(self, context):
         raise NotImplementedError
 
+    def rate(self, context) -> np.ndarray:
+        """The raw body rate alone (for the ``angular_velocity`` output); subclasses
+        override it where "up" costs more than the rate."""
+        return self.measure(context)[1]
+
     @property
     def period(self) -> float:
         return self._T
@@ -182,18 +200,17 @@ class TiltFusion(LeafSystem):
         out.SetFromVector(self._bias(self._state(context)))
 
     def _out_w(self, context, out):
-        x = self._state(context)
-        with np.errstate(invalid="ignore", over="ignore"):
-            _, omega = self.measure(context)
-        if not np.all(np.isfinite(omega)):
+        omega = self.rate(context)
+        if not math.isfinite(float(omega.sum())):
             omega = np.zeros(3)
-        out.SetFromVector(omega - self._bias(x))
+        out.SetFromVector(omega - self._bias(self._state(context)))
 
     def _update(self, context, discrete_state):
         x = self._state(context).copy()
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf input: handled below
             up, omega = self.measure(context)
-        if not (np.all(np.isfinite(up)) and np.all(np.isfinite(omega)) and np.linalg.norm(up) > 1e-6):
+        uu = float(up @ up)
+        if not (math.isfinite(uu + float(omega.sum())) and uu > 1e-12):
             x[self._BAD] += 1
             x[self._OK] = 0.0
             discrete_state.set_value(self._x, x)
@@ -236,6 +253,9 @@ class Ahrs(TiltFusion):
     def measure(self, context):
         return self._R_BS @ self._accel.Eval(context), self._R_BS @ self._gyro.Eval(context)
 
+    def rate(self, context) -> np.ndarray:
+        return self._R_BS @ self._gyro.Eval(context)
+
 
 class ComplementaryFilter(TiltFusion):
     """Paper 003's quaternion complementary filter: one IMU anywhere on the body.
@@ -259,9 +279,12 @@ class ComplementaryFilter(TiltFusion):
     def _rate(self, context):
         return self._R_BS @ self._gyro.Eval(context)
 
+    def rate(self, context) -> np.ndarray:
+        return self._rate(context)
+
     def _remember(self, context, discrete_state):
         w = self._rate(context) - self._bias(self._state(context))
-        if np.all(np.isfinite(w)):
+        if math.isfinite(float(w.sum())):
             discrete_state.set_value(self._prev, w)
 
     def measure(self, context):
@@ -269,7 +292,7 @@ class ComplementaryFilter(TiltFusion):
         omega = self._rate(context)
         w = omega - self._bias(self._state(context))
         alpha = (w - context.get_discrete_state(self._prev).value()) / self.period
-        lever = np.cross(alpha, self._p) + np.cross(w, np.cross(w, self._p))
+        lever = cross3(alpha, self._p) + cross3(w, cross3(w, self._p))
         return f - lever, omega
 
 
@@ -298,10 +321,12 @@ class MultiAccelerometerTilt(TiltFusion):
         return len(self._R)
 
     def measure(self, context):
-        M = np.column_stack([R @ p.Eval(context) for R, p in zip(self._R, self._accels)])
-        up = M @ self._x_hat[:, 0]  # eq. (36)
-        omega = np.mean([R @ p.Eval(context) for R, p in zip(self._R, self._gyros)], axis=0)
-        return up, omega
+        w = self._x_hat[:, 0]
+        up = sum(w_i * (R @ p.Eval(context)) for w_i, R, p in zip(w, self._R, self._accels))  # eq. (36)
+        return up, self.rate(context)
+
+    def rate(self, context) -> np.ndarray:
+        return sum(R @ p.Eval(context) for R, p in zip(self._R, self._gyros)) / len(self._R)
 
 
 # ---------------------------------------------------------------- wheel observer

@@ -195,7 +195,7 @@ class JumpSupervisor(LeafSystem):
 
     def _tilt(self, context):
         q = self.quaternion.Eval(context)
-        return hinge_angle_and_rate(q / np.linalg.norm(q), self.angular_velocity.Eval(context), self._R_BM)
+        return hinge_angle_and_rate(q / math.sqrt(float(q @ q)), self.angular_velocity.Eval(context), self._R_BM)
 
     def _spin(self, context, out):
         u = np.zeros(self._n)
@@ -222,7 +222,7 @@ class JumpSupervisor(LeafSystem):
         elif mode == SPIN_UP:
             ramp = min(1.0, (t - since) / max(c.spin_up_time, 1e-9))
             w_ref = sign * target * ramp
-            cmd = float(np.clip(c.speed_gain * (w_ref - w), -self._limit, self._limit))
+            cmd = max(-self._limit, min(self._limit, c.speed_gain * (w_ref - w)))
             if ramp >= 1.0 and abs(w) >= 0.98 * target:
                 mode, since = go(BRAKE)  # motor off, pad on (Fig. 13)
         elif mode == BRAKE:

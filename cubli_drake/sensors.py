@@ -144,6 +144,7 @@ class ImuErrorModel(LeafSystem):
         self._scale = 1.0 + np.array(list(a.scale_error) + list(g.scale_error))
         self._full = np.array([a.full_scale] * 3 + [g.full_scale] * 3)
         self._lsb = np.array([a.lsb] * 3 + [g.lsb] * 3)
+        self._quantized = (self._lsb > 0) if np.any(self._lsb > 0) else None
 
     @property
     def period(self) -> float:
@@ -152,9 +153,10 @@ class ImuErrorModel(LeafSystem):
     def _measure(self, context, bias, noise):
         true = np.concatenate([self._accel_in.Eval(context), self._gyro_in.Eval(context)])
         m = self._scale * true + bias + self._white * noise[0:6]
-        m = np.clip(m, -self._full, self._full)
-        q = self._lsb > 0
-        m[q] = np.round(m[q] / self._lsb[q]) * self._lsb[q]
+        m = np.minimum(np.maximum(m, -self._full), self._full)
+        if self._quantized is not None:
+            q = self._quantized
+            m[q] = np.round(m[q] / self._lsb[q]) * self._lsb[q]
         return m
 
     def _initialize(self, context, discrete_state):

@@ -19,8 +19,6 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from ..estimation import quat_to_rotation
-
 FALL_LIMIT = math.radians(39.0)  # paper 000 section 4.2
 DEFAULT_PERIOD = 0.005  # s; paper 000 section 5, T_d
 
@@ -33,7 +31,8 @@ def check_positive(name: str, value: float, allow_zero: bool = False) -> float:
 
 
 class DiscreteController(LeafSystem):
-    """Base class: subclasses implement ``control(context) -> torque`` and ``tilt(context)``."""
+    """Base class: subclasses implement ``measure(context) -> m`` (the ports, read once
+    per tick), ``tilt(context, m)`` and ``control(context, m) -> torque``."""
 
     def __init__(self, num_wheels: int, period: float = DEFAULT_PERIOD,
                  torque_limit: float = math.inf, fall_limit: float = FALL_LIMIT,
@@ -76,14 +75,20 @@ class DiscreteController(LeafSystem):
         return self._n
 
     # ---- for subclasses
-    def control(self, context) -> np.ndarray:
+    def measure(self, context):
+        """Read the input ports once per tick; the result is handed to ``tilt``,
+        ``control`` and ``update_internal_state`` (so no port is read or converted twice)."""
+        return None
+
+    def control(self, context, m) -> np.ndarray:
         raise NotImplementedError
 
-    def tilt(self, context) -> float:
+    def tilt(self, context, m) -> float:
         raise NotImplementedError
 
-    def update_internal_state(self, context, discrete_state) -> None:
-        """Subclasses with their own discrete state (integrators, filters) write it here."""
+    def update_internal_state(self, context, discrete_state, m, torque) -> None:
+        """Subclasses with their own discrete state (integrators, filters) write it here;
+        ``torque`` is the clipped output of this tick."""
 
     def reset_internal_state(self, context, discrete_state) -> None:
         """Back to the initial internal state (called while a gated controller is off)."""
@@ -97,32 +102,44 @@ class DiscreteController(LeafSystem):
             discrete_state.set_value(self._torque, np.zeros(self._n))
             self.reset_internal_state(context, discrete_state)
             return
+        m = self.measure(context)
         fallen = context.get_discrete_state(self._fallen).value()[0] > 0.5
-        if not fallen and abs(self.tilt(context)) > self._fall_limit:
+        if not fallen and abs(self.tilt(context, m)) > self._fall_limit:
             fallen = True
         if fallen:
             discrete_state.set_value(self._fallen, [1.0])
             discrete_state.set_value(self._torque, np.zeros(self._n))
             return
-        tau = np.asarray(self.control(context), float)
-        if not np.all(np.isfinite(tau)):
+        tau = np.asarray(self.control(context, m), float)
+        if not math.isfinite(float(tau.sum())):
             tau = np.zeros(self._n)  # never send NaN to a motor
-        discrete_state.set_value(self._torque, np.clip(tau, -self._limit, self._limit))
-        self.update_internal_state(context, discrete_state)
+        lim = self._limit
+        tau = np.minimum(np.maximum(tau, -lim), lim)
+        discrete_state.set_value(self._torque, tau)
+        self.update_internal_state(context, discrete_state, m, tau)
 
 
-def up_in_body(q: np.ndarray) -> np.ndarray:
-    """The world's up, expressed in the body frame, for a quaternion of R_WB."""
-    return quat_to_rotation(q).T @ np.array([0.0, 0.0, 1.0])
+def up_in_body(q) -> np.ndarray:
+    """The world's up, expressed in the body frame, for a unit quaternion of R_WB:
+    the third row of R_WB (paper 000 eq. 7), in float arithmetic (no 3x3 product)."""
+    w, x, y, z = q
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
 
 
-def hinge_angle_and_rate(q: np.ndarray, omega_B: np.ndarray, R_BM: np.ndarray):
+def hinge_angle_and_rate(q, omega_B, R_BM: np.ndarray):
     """Tilt about the edge axle (M frame: x along the edge, z toward the CoM at upright).
 
     Yaw-free: it uses only the up direction, so an estimator's arbitrary yaw does not
-    matter.  theta = 0 upright; the rate is omega along the edge.
+    matter.  theta = 0 upright; the rate is omega along the edge.  ``q`` unit.
     """
-    up_M = R_BM.T @ up_in_body(q)
-    theta = math.atan2(up_M[1], up_M[2])
-    rate = float((R_BM.T @ omega_B)[0])
-    return theta, rate
+    up_B = up_in_body(q)
+    # up_M = R_BM^T up_B: only its y and z; the rate is omega's component along M's x.
+    uy = float(R_BM[:, 1] @ up_B)
+    uz = float(R_BM[:, 2] @ up_B)
+    return math.atan2(uy, uz), float(R_BM[:, 0] @ omega_B)
+
+
+def unit_quaternion(q) -> np.ndarray:
+    """q / |q| for a 4-vector (float arithmetic)."""
+    q = np.asarray(q, float)
+    return q / math.sqrt(float(q @ q))

@@ -68,7 +68,7 @@ from typing import Optional, Sequence, Tuple, Union
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..estimation import quat_from_up, quat_multiply, quat_to_rotation  # noqa: F401  (re-exported)
+from ..estimation import cross3, quat_from_up, quat_multiply, quat_to_rotation  # noqa: F401  (re-exported)
 from ..plant import GRAVITY, mass_properties
 from ..robots import RobotSpec, WheelFriction, load_robot
 from .base import FALL_LIMIT  # paper 000 section 4.2 ("lying" beyond 39 deg)
@@ -168,11 +168,11 @@ class CubeModel:
     def gravity_torque(self, R_WB: np.ndarray) -> np.ndarray:
         """tau_g = m r_c x g_B about O, body frame [N m]."""
         g_B = R_WB.T @ np.array([0.0, 0.0, -self.gravity])
-        return self.mass * np.cross(self.r_c, g_B)
+        return self.mass * cross3(self.r_c, g_B)
 
     def gyroscopic(self, w: np.ndarray, w_w: np.ndarray) -> np.ndarray:
         """w x H, H = I_O w + I_w w_w the angular momentum about O (body frame)."""
-        return np.cross(w, self.I_O @ w + self.I_w * w_w)
+        return cross3(w, self.I_O @ w + self.I_w * w_w)
 
     def _plane_moment(self, I: np.ndarray) -> float:
         """Mean moment of I about the axes perpendicular to r_c (equal for a cube)."""
@@ -429,7 +429,8 @@ class CornerAttitudeController(LeafSystem):
         up = self.model.up_B
         a = quat_to_rotation(q) @ up
         b = quat_to_rotation(q_r) @ up
-        return math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b))
+        c = cross3(a, b)
+        return math.atan2(math.sqrt(float(c @ c)), float(a @ b))
 
     # ------------------------------------------------------------------ the tick
 
@@ -440,11 +441,12 @@ class CornerAttitudeController(LeafSystem):
         w = np.asarray(self.get_input_port(1).Eval(context), float)
         th_w = np.asarray(self.get_input_port(2).Eval(context), float)
         w_w = np.asarray(self.get_input_port(3).Eval(context), float)
-        ok = all(np.all(np.isfinite(v)) for v in (q, w, th_w, w_w)) and np.linalg.norm(q) > 1e-9
+        qq = float(q @ q)
+        ok = math.isfinite(qq + float(w.sum() + th_w.sum() + w_w.sum())) and qq > 1e-18
         if not ok:  # a bad sample: hold still, never send NaN to a motor
             discrete_state.get_mutable_vector(self._torque_index).SetFromVector(np.zeros(3))
             return
-        q = q / np.linalg.norm(q)
+        q = q / math.sqrt(qq)
         latch = self._latch(context, q)
         discrete_state.get_mutable_vector(self._latch_index).SetFromVector(latch)
         ref = self.reference_at(context.get_time(), latch[1], latch[2])
@@ -454,9 +456,9 @@ class CornerAttitudeController(LeafSystem):
         tau = np.zeros(3)
         if not fallen:
             tau = np.asarray(self.torque_law(q, w, th_w, w_w, ref), float)
-            if not np.all(np.isfinite(tau)):
+            if not math.isfinite(float(tau.sum())):
                 tau = np.zeros(3)
-            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
+            tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
         discrete_state.get_mutable_vector(self._fallen_index).SetFromVector([1.0 if fallen else 0.0])
         discrete_state.get_mutable_vector(self._torque_index).SetFromVector(tau)
 
@@ -490,7 +492,7 @@ class FeedbackLinearization(CornerAttitudeController):
         sigma = q_e[1:] / max(q_e[0], 1e-9)
         R_BR = quat_to_rotation(q_e)
         w_e = R_BR @ ref.w - w
-        return (2.0 * (g.kp - 0.25 * float(w_e @ w_e)) * sigma + g.kd * w_e + np.cross(w_e, w)
+        return (2.0 * (g.kp - 0.25 * float(w_e @ w_e)) * sigma + g.kd * w_e + cross3(w_e, w)
                 + R_BR @ ref.w_dot - g.kpw * np.asarray(th_w) - g.kdw * np.asarray(w_w))
 
     def torque_law(self, q, w, th_w, w_w, ref: Reference) -> np.ndarray:

@@ -33,7 +33,8 @@ from ..analysis import controllable_basis, linearize
 from ..estimation import quat_to_rotation
 from ..plant import edge_axle_frame
 from ..robots import RobotSpec, load_robot
-from .base import DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, up_in_body
+from .base import (DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, hinge_angle_and_rate,
+                   unit_quaternion, up_in_body)
 
 from pydrake.math import RollPitchYaw, RotationMatrix
 
@@ -178,6 +179,9 @@ class LqrController(DiscreteController):
         limit = torque_limit if torque_limit is not None else (spec.motor.torque_limit or math.inf)
         super().__init__(spec.num_wheels, period, limit, fall_limit, start, gated)
         self._d = design
+        nx = len(design.x0)
+        self._K_x = np.ascontiguousarray(design.K[:, :nx])
+        self._K_z = np.ascontiguousarray(design.K[:, nx:])
         names = design.state_names
         self._wheel_q = [names.index(f"{j}_q") for j in spec.wheel_joints]
         self._wheel_w = [names.index(f"{j}_w") for j in spec.wheel_joints]
@@ -197,59 +201,60 @@ class LqrController(DiscreteController):
     def design(self) -> LqrDesign:
         return self._d
 
-    def _yaw_offset(self, context) -> float:
+    def _yaw_offset(self, context, q) -> float:
         y = context.get_discrete_state(self._yaw).value()
         if y[0] > 0.5:
             return float(y[1])
-        rpy = RollPitchYaw(RotationMatrix(quat_to_rotation(self._q_unit(context))))
-        return self._yaw0 - rpy.yaw_angle()
-
-    def _q_unit(self, context):
-        q = self.quaternion.Eval(context)
-        return q / np.linalg.norm(q)
+        return self._yaw0 - RollPitchYaw(RotationMatrix(quat_to_rotation(q))).yaw_angle()
 
     def state(self, context) -> np.ndarray:
         """The full Drake state the design uses, from the input ports."""
+        return self.measure(context)[0]
+
+    def measure(self, context):
+        """(x, q, yaw offset): the design's state built from the ports, once per tick."""
         x = self._d.x0.copy()
-        q = self._q_unit(context)
+        q = unit_quaternion(self.quaternion.Eval(context))
         w_B = self.angular_velocity.Eval(context)
+        yaw = 0.0
         if self._d.pivot == "hinge":
-            up_M = self._R_BM.T @ up_in_body(q)
-            x[self._i_theta] = math.atan2(up_M[1], up_M[2])
-            x[self._i_rate] = (self._R_BM.T @ w_B)[0]
+            x[self._i_theta], x[self._i_rate] = hinge_angle_and_rate(q, w_B, self._R_BM)
         else:
-            R = RotationMatrix.MakeZRotation(self._yaw_offset(context)).matrix() @ quat_to_rotation(q)
+            yaw = self._yaw_offset(context, q)
+            R = RotationMatrix.MakeZRotation(yaw).matrix() @ quat_to_rotation(q)
             x[self._i_rpy] = RollPitchYaw(RotationMatrix(R)).vector()
             x[self._i_w] = R @ w_B
         x[self._wheel_q] = self.wheel_angle.Eval(context)
         x[self._wheel_w] = self.wheel_speed.Eval(context)
-        return x
+        return x, q, yaw
 
-    def tilt(self, context) -> float:
+    def tilt(self, context, m) -> float:
+        x, q, _ = m
         if self._d.pivot == "hinge":
-            x = self.state(context)
             return float(x[self._i_theta] - self._d.x0[self._i_theta])
-        up = up_in_body(self._q_unit(context))
+        up = up_in_body(q)
         return math.acos(max(-1.0, min(1.0, float(up @ self._up0))))
 
-    def control(self, context) -> np.ndarray:
-        dx = self.state(context) - self._d.x0
+    def control(self, context, m) -> np.ndarray:
+        dx = m[0] - self._d.x0
         if self._d.pivot == "ball":  # yaw is not fed back; keep the angle difference small
             dx[self._i_rpy[2]] = 0.0
+        if not self._d.integrated:
+            return -(self._K_x @ dx)
         z = context.get_discrete_state(self._z).value()
-        return -(self._d.K @ np.concatenate([dx, z]))
+        return -(self._K_x @ dx) - self._K_z @ z
 
     def reset_internal_state(self, context, discrete_state):
         discrete_state.set_value(self._z, np.zeros(len(self._d.integrated)))
         discrete_state.set_value(self._yaw, [0.0, 0.0])
 
-    def update_internal_state(self, context, discrete_state):
+    def update_internal_state(self, context, discrete_state, m, torque):
+        x, _, yaw = m
         if self._d.integrated:
-            x = self.state(context)
             z = context.get_discrete_state(self._z).value()
             dz = np.array([x[i] - self._d.x0[i] for i in self._d.integrated])
             discrete_state.set_value(self._z, z + self.period * dz)
         if self._d.pivot == "ball":
             y = context.get_discrete_state(self._yaw).value()
             if y[0] < 0.5:
-                discrete_state.set_value(self._yaw, [1.0, self._yaw_offset(context)])
+                discrete_state.set_value(self._yaw, [1.0, yaw])

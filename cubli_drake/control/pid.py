@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..robots import load_robot
-from .base import DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, hinge_angle_and_rate
+from .base import DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, hinge_angle_and_rate, unit_quaternion
 
 
 @dataclass
@@ -94,33 +94,30 @@ class ParallelPid(DiscreteController):
     def gains(self) -> ParallelPidGains:
         return self._g
 
-    def _errors(self, context):
-        q = self.quaternion.Eval(context)
-        theta, rate = hinge_angle_and_rate(q / np.linalg.norm(q), self.angular_velocity.Eval(context), self._R_BM)
-        e_t = theta - self._g.theta_ref
+    def measure(self, context):
+        """(e_theta, theta_rate, e_w) of this tick."""
+        q = unit_quaternion(self.quaternion.Eval(context))
+        theta, rate = hinge_angle_and_rate(q, self.angular_velocity.Eval(context), self._R_BM)
         e_w = float(self.wheel_speed.Eval(context)[self._wheel])
-        return e_t, rate, e_w
+        return theta - self._g.theta_ref, rate, e_w
 
-    def tilt(self, context) -> float:
-        return self._errors(context)[0]
+    def tilt(self, context, m) -> float:
+        return m[0]
 
-    def _terms(self, context):
+    def _clamp(self, v: float) -> float:
+        lim = self._limit
+        return -lim if v < -lim else (lim if v > lim else v)
+
+    def control(self, context, m) -> np.ndarray:
         g, T = self._g, self.period
         s_t, s_w, prev_t, prev_w, primed = context.get_discrete_state(self._mem).value()
-        e_t, rate, e_w = self._errors(context)
+        e_t, rate, e_w = m
         d_t = rate if g.angle_derivative == "rate" else ((e_t - prev_t) / T if primed else 0.0)
         d_w = (e_w - prev_w) / T if primed else 0.0
-        i_t = float(np.clip(g.angle.ki * T * s_t, -self._limit_value(), self._limit_value()))
-        i_w = float(np.clip(g.wheel.ki * T * s_w, -self._limit_value(), self._limit_value()))
+        i_t = self._clamp(g.angle.ki * T * s_t)
+        i_w = self._clamp(g.wheel.ki * T * s_w)
         u = (g.angle.kp * e_t + i_t + g.angle.kd * d_t
              + g.wheel.kp * e_w + i_w + g.wheel.kd * d_w)
-        return u, e_t, e_w
-
-    def _limit_value(self) -> float:
-        return self._limit if math.isfinite(self._limit) else 1e300
-
-    def control(self, context) -> np.ndarray:
-        u, _, _ = self._terms(context)
         out = np.zeros(self.num_wheels)
         out[self._wheel] = u
         return out
@@ -128,13 +125,14 @@ class ParallelPid(DiscreteController):
     def reset_internal_state(self, context, discrete_state):
         discrete_state.set_value(self._mem, np.zeros(5))
 
-    def update_internal_state(self, context, discrete_state):
-        u, e_t, e_w = self._terms(context)
+    def update_internal_state(self, context, discrete_state, m, torque):
+        e_t, _, e_w = m
+        u = float(torque[self._wheel])
         s_t, s_w, _, _, _ = context.get_discrete_state(self._mem).value()
         saturated = abs(u) >= self._limit
         # Conditional integration: hold an integrator that would push further into the limit.
-        if not (saturated and np.sign(e_t) == np.sign(u)):
+        if not (saturated and (e_t > 0) == (u > 0) and e_t != 0):
             s_t += e_t
-        if not (saturated and np.sign(e_w) == np.sign(u)):
+        if not (saturated and (e_w > 0) == (u > 0) and e_w != 0):
             s_w += e_w
         discrete_state.set_value(self._mem, [s_t, s_w, e_t, e_w, 1.0])
