@@ -18,6 +18,7 @@ from .control.motor import make_motor
 from .control.euler_pd import EulerPd
 from .control.feedback_linearization import FeedbackLinearization, SinusoidalYaw
 from .control.pid import ParallelPid
+from .control.state_feedback_cpp import add_cpp_state_feedback, cpp_state_feedback_blocker
 from .estimation import WheelSpeedObserver
 from .events import BrakeActuator, JumpSupervisor, add_brake
 from .estimator_wiring import add_estimators
@@ -122,10 +123,11 @@ class ScenarioDiagram:
     scenario: Scenario
     controller: Optional[DiscreteController]
     estimator: Optional[LeafSystem]  # None when the controller sees the true state
-    state_source: LeafSystem  # the system whose ports STATE_PORTS feed the controller
+    state_source: Optional[LeafSystem]  # TrueState, when a Python controller reads the true state
     brake: Optional[BrakeActuator] = None
     supervisor: Optional[JumpSupervisor] = None
     loggers: Dict[str, object] = field(default_factory=dict)  # VectorLogSinks by name
+    controller_in_diagram: bool = True  # False: its C++ equivalent runs instead
 
 
 def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
@@ -156,23 +158,37 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
     raise ValueError(f"controller.type: {c.type!r}")
 
 
-def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
+def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = True) -> ScenarioDiagram:
+    """The scenario's whole diagram.
+
+    ``cpp_controllers``: a true-state edge LQR runs as Drake C++ systems
+    (``control.state_feedback_cpp``), the same law without Python at each tick; False
+    keeps the Python ``LqrController`` (``ScenarioDiagram.controller`` is that object
+    either way, in the diagram only in the Python case: ``controller_in_diagram``).
+    """
     spec = load_robot(s.robot)
     b = DiagramBuilder()
     cube = add_cube_plant(b, spec, s.plant)
     plant = cube.plant
     controller = _controller(s, cube)
-    if controller is not None:
+    cpp = (cpp_controllers and controller is not None
+           and cpp_state_feedback_blocker(controller, s.estimator, s.jump.enabled) is None)
+    if controller is not None and not cpp:
         controller.set_name(f"controller_{s.controller.type}")
         b.AddSystem(controller)
     ports: Dict[str, object] = {"plant_state": plant.get_state_output_port()}
 
-    truth = b.AddSystem(TrueState(cube))
-    truth.set_name("true_state")
-    b.Connect(plant.get_state_output_port(), truth.get_input_port())
+    truth = None
     estimator = None
-    sources: Dict[str, object] = {p: truth.GetOutputPort(p) for p in STATE_PORTS}
-    if s.estimator != "true_state":
+    sources: Dict[str, object] = {}
+    if s.estimator == "true_state" and controller is not None and not cpp:
+        # Only when a Python system reads it: an idle Python system still costs ~1 us
+        # per plant step (benchmarks/overhead_breakdown.py).
+        truth = b.AddSystem(TrueState(cube))
+        truth.set_name("true_state")
+        b.Connect(plant.get_state_output_port(), truth.get_input_port())
+        sources = {p: truth.GetOutputPort(p) for p in STATE_PORTS}
+    elif s.estimator != "true_state":
         imu = None if s.sensors.noise else ImuConfig.ideal()
         handles = add_estimators(b, cube, [s.estimator], imu_config=imu,
                                  bias_window=s.sensors.bias_window)
@@ -197,7 +213,10 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
             sources["wheel_speed"] = obs.GetOutputPort("speed")
 
     brake = supervisor = None
-    if controller is not None:
+    if cpp:
+        command, ports["fallen"] = add_cpp_state_feedback(b, cube, controller)
+        ports["command"] = command
+    elif controller is not None:
         for p in STATE_PORTS:
             b.Connect(sources[p], controller.GetInputPort(p))
         command = controller.GetOutputPort("torque")
@@ -261,7 +280,8 @@ def build_scenario_diagram(s: Scenario, meshcat=None) -> ScenarioDiagram:
     diagram = b.Build()
     diagram.set_name(s.name or "scenario")
     return ScenarioDiagram(diagram, cube, s, controller, estimator, truth, brake=brake,
-                           supervisor=supervisor, loggers=loggers)
+                           supervisor=supervisor, loggers=loggers,
+                           controller_in_diagram=controller is not None and not cpp)
 
 
 def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):

@@ -126,9 +126,11 @@ def set_initial_state(sd: ScenarioDiagram, context) -> None:
         joint.set_angular_rate(pc, float(speed))
 
 
-def simulate(s: Scenario, meshcat=None, progress: bool = False) -> SimulationResult:
-    """Build, initialize and run the scenario; ``progress`` prints to stderr."""
-    sd = build_scenario_diagram(s, meshcat)
+def simulate(s: Scenario, meshcat=None, progress: bool = False,
+             cpp_controllers: bool = True) -> SimulationResult:
+    """Build, initialize and run the scenario; ``progress`` prints to stderr.
+    ``cpp_controllers``: see ``build_scenario_diagram``."""
+    sd = build_scenario_diagram(s, meshcat, cpp_controllers)
     simulator = Simulator(sd.diagram)
     context = simulator.get_mutable_context()
     sd.diagram.SetRandomContext(context, RandomGenerator(s.sensors.seed))  # then the state

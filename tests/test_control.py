@@ -167,3 +167,59 @@ def test_cubli_usp_exp1_with_noise_and_the_complementary_filter():
     spinning = r.times[after & (wheels > 0.05 * peak)]
     assert peak > 50.0 and spinning.max() - release < 6.0
     assert r.summary()["balanced"]
+
+
+def test_float_rpy_equals_drakes_roll_pitch_yaw():
+    """The LQR's per-tick roll-pitch-yaw (float math) against Drake's RollPitchYaw."""
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    from cubli_drake.control.lqr import rpy_from_rotation
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        rpy = rng.uniform([-np.pi, -1.4, -np.pi], [np.pi, 1.4, np.pi])
+        R = RotationMatrix(RollPitchYaw(rpy)).matrix()
+        np.testing.assert_allclose(rpy_from_rotation(R), RollPitchYaw(RotationMatrix(R)).vector(),
+                                   atol=1e-12)
+
+
+@pytest.mark.parametrize("robot_file,tilt_deg,start", [
+    ("cube1d_edge_lqr", None, 0.0),      # balances
+    ("cube1d_edge_lqr", 34.0, 0.0),      # beyond the 32.3 deg it can catch (test_roa): the fall latch
+    ("cubli_usp_edge_lqr", None, 0.05),  # a start time
+])
+def test_cpp_state_feedback_equals_the_python_lqr(robot_file, tilt_deg, start):
+    """The true-state edge LQR as C++ systems (control.state_feedback_cpp) against the
+    Python LqrController in the same diagram: the same trajectory, torque and fall flag."""
+    from cubli_drake.scenario import load_scenario
+    from cubli_drake.simulate import simulate
+
+    s = load_scenario(f"diagrams/{robot_file}.yaml")
+    s.duration = 2.0
+    s.controller.start = start
+    if tilt_deg is not None:
+        s.initial.tilt_deg = tilt_deg
+    py = simulate(s, cpp_controllers=False)
+    cpp = simulate(s, cpp_controllers=True)
+    assert py.states.shape == cpp.states.shape
+    np.testing.assert_allclose(cpp.states, py.states, atol=1e-9)
+    np.testing.assert_allclose(cpp.torque, py.torque, atol=1e-9)
+    assert cpp.fallen == py.fallen == (tilt_deg is not None)
+    np.testing.assert_array_equal(cpp.logs["fallen"], py.logs["fallen"])
+    if start > 0:
+        k = np.searchsorted(py.times, start - 1e-9)
+        cmd = cpp.logs["command"]
+        assert np.all(cmd[:, :k] == 0.0) and np.any(cmd[:, k + 1:] != 0.0)
+        np.testing.assert_allclose(cmd, py.logs["command"], atol=1e-9)
+
+
+def test_cpp_state_feedback_refuses_what_it_cannot_do():
+    from cubli_drake.control.lqr import LqrController, design_lqr
+    from cubli_drake.control.state_feedback_cpp import cpp_state_feedback_blocker
+
+    hinge = LqrController(design_lqr("cube1d", "hinge", "upright", period=0.005))
+    assert cpp_state_feedback_blocker(hinge, "true_state", False) is None
+    assert "estimator 'ahrs'" in cpp_state_feedback_blocker(hinge, "ahrs", False)
+    assert "jump" in cpp_state_feedback_blocker(hinge, "true_state", True)
+    corner = LqrController(design_lqr("cubli_eth", "ball", "corner", period=0.005))
+    assert "pivot 'ball'" in cpp_state_feedback_blocker(corner, "true_state", False)

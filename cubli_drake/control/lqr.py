@@ -164,6 +164,15 @@ def design_lqr(
     return design
 
 
+def rpy_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Drake's roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix, in
+    float math; equal to ``RollPitchYaw(RotationMatrix(R)).vector()`` away from pitch =
+    +-90 deg (tested), and free of its pybind11 round trips at every tick."""
+    return np.array([math.atan2(R[2, 1], R[2, 2]),
+                     math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0])),
+                     math.atan2(R[1, 0], R[0, 0])])
+
+
 class LqrController(DiscreteController):
     """u = -K (x - x0) (and -K_i z for the tilt integrator), x built from the estimate.
 
@@ -201,11 +210,11 @@ class LqrController(DiscreteController):
     def design(self) -> LqrDesign:
         return self._d
 
-    def _yaw_offset(self, context, q) -> float:
+    def _yaw_offset(self, context, R_WB: np.ndarray) -> float:
         y = context.get_discrete_state(self._yaw).value()
         if y[0] > 0.5:
             return float(y[1])
-        return self._yaw0 - RollPitchYaw(RotationMatrix(quat_to_rotation(q))).yaw_angle()
+        return self._yaw0 - math.atan2(R_WB[1, 0], R_WB[0, 0])
 
     def state(self, context) -> np.ndarray:
         """The full Drake state the design uses, from the input ports."""
@@ -220,9 +229,11 @@ class LqrController(DiscreteController):
         if self._d.pivot == "hinge":
             x[self._i_theta], x[self._i_rate] = hinge_angle_and_rate(q, w_B, self._R_BM)
         else:
-            yaw = self._yaw_offset(context, q)
-            R = RotationMatrix.MakeZRotation(yaw).matrix() @ quat_to_rotation(q)
-            x[self._i_rpy] = RollPitchYaw(RotationMatrix(R)).vector()
+            R = quat_to_rotation(q)
+            yaw = self._yaw_offset(context, R)
+            c, s = math.cos(yaw), math.sin(yaw)
+            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+            x[self._i_rpy] = rpy_from_rotation(R)
             x[self._i_w] = R @ w_B
         x[self._wheel_q] = self.wheel_angle.Eval(context)
         x[self._wheel_w] = self.wheel_speed.Eval(context)
