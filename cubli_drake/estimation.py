@@ -299,8 +299,10 @@ class ComplementaryFilter(TiltFusion):
 class MultiAccelerometerTilt(TiltFusion):
     """Paper 001 section V: "up" from N >= 4 non-coplanar accelerometers (eqs. 34-36).
 
-    Input ports ``accel_0..accel_{N-1}`` and ``gyro_0..gyro_{N-1}``, each in its own
-    sensor frame; ``X_BS`` lists the poses (positions from the pivot O, in the body).
+    Input ports ``accels`` and ``gyros`` (3 N each): the N sensors' readings stacked,
+    each in its own sensor frame; ``X_BS`` lists the poses (positions from the pivot O,
+    in the body).  Eq. (36) and the mean rate are each one product with a 3 x 3N matrix
+    built offline.
     """
 
     def __init__(self, X_BS: Sequence[RigidTransform], period: float = 0.005,
@@ -313,20 +315,22 @@ class MultiAccelerometerTilt(TiltFusion):
         if np.linalg.matrix_rank(P) < 4:
             raise ValueError("X_BS: the accelerometer positions are coplanar; P P^T is singular")
         self._x_hat = P.T @ np.linalg.inv(P @ P.T)  # eq. (35), offline
-        self._accels = [self.DeclareVectorInputPort(f"accel_{i}", 3) for i in range(len(X_BS))]
-        self._gyros = [self.DeclareVectorInputPort(f"gyro_{i}", 3) for i in range(len(X_BS))]
+        n = len(X_BS)
+        # up_B = sum_i x_hat[i, 0] R_BS_i a_i (eq. 36); omega_B = mean_i R_BS_i g_i.
+        self._W_up = np.hstack([self._x_hat[i, 0] * self._R[i] for i in range(n)])
+        self._W_rate = np.hstack(self._R) / n
+        self._accels = self.DeclareVectorInputPort("accels", 3 * n)
+        self._gyros = self.DeclareVectorInputPort("gyros", 3 * n)
 
     @property
     def num_sensors(self) -> int:
         return len(self._R)
 
     def measure(self, context):
-        w = self._x_hat[:, 0]
-        up = sum(w_i * (R @ p.Eval(context)) for w_i, R, p in zip(w, self._R, self._accels))  # eq. (36)
-        return up, self.rate(context)
+        return self._W_up @ self._accels.Eval(context), self.rate(context)  # eq. (36)
 
     def rate(self, context) -> np.ndarray:
-        return sum(R @ p.Eval(context) for R, p in zip(self._R, self._gyros)) / len(self._R)
+        return self._W_rate @ self._gyros.Eval(context)
 
 
 # ---------------------------------------------------------------- wheel observer

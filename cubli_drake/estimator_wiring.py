@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence
 
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Multiplexer
 
 from .estimation import ESTIMATORS, Ahrs, ComplementaryFilter, MultiAccelerometerTilt, TiltFusion
 from .filters import make_butterworth, make_lowpass_first_order
 from .plant import CubePlant
-from .sensors import ImuConfig, ImuHandles, add_imu
+from .sensors import ImuConfig, ImuHandles, add_imus
 
 # Paper 000 section 3.4 and eq. (21).
 AHRS_ACCEL_CUTOFF_HZ = 25.0
@@ -44,10 +45,8 @@ def add_estimators(
     mounts = cube.robot.imus
     if not mounts:
         raise ValueError(f"robot {cube.robot.name!r} has no IMU in its spec (imus)")
-    imus = [
-        add_imu(builder, cube, m, imu_config if imu_config is not None else ImuConfig(rate=m.rate))
-        for m in mounts
-    ]
+    imus = add_imus(builder, cube, mounts,
+                    [imu_config if imu_config is not None else ImuConfig(rate=m.rate) for m in mounts])
     first = imus[0]
     period = 1.0 / first.rate
     out = EstimatorHandles(imus=imus)
@@ -73,8 +72,16 @@ def add_estimators(
         multi = builder.AddSystem(MultiAccelerometerTilt([h.X_BS for h in imus], period=period,
                                                          bias_window=bias_window))
         multi.set_name("multi_accelerometer")
-        for i, h in enumerate(imus):
-            builder.Connect(h.accel, multi.GetInputPort(f"accel_{i}"))
-            builder.Connect(h.gyro, multi.GetInputPort(f"gyro_{i}"))
+        model = imus[0].error_model
+        if all(h.error_model is model for h in imus) and model.num_imus == len(imus) > 1:
+            builder.Connect(model.GetOutputPort("accel_stacked"), multi.GetInputPort("accels"))
+            builder.Connect(model.GetOutputPort("gyro_stacked"), multi.GetInputPort("gyros"))
+        else:  # IMUs at different rates: stack them with Multiplexers
+            for kind, port in (("accel", "accels"), ("gyro", "gyros")):
+                mux = builder.AddSystem(Multiplexer([3] * len(imus)))
+                mux.set_name(f"multi_accelerometer_{port}")
+                for i, h in enumerate(imus):
+                    builder.Connect(getattr(h, kind), mux.get_input_port(i))
+                builder.Connect(mux.get_output_port(), multi.GetInputPort(port))
         out.estimators["multi_accelerometer"] = multi
     return out

@@ -26,13 +26,13 @@ are not in the datasheet and are assumed (typical of consumer MEMS parts).
 
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import List, Optional, Sequence
 
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import MatrixGain, RandomSource
+from pydrake.systems.primitives import MatrixGain, Multiplexer, RandomSource
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from .plant import CubePlant
@@ -112,63 +112,111 @@ class ImuConfig:
 class ImuErrorModel(LeafSystem):
     """Samples ideal accelerometer and gyroscope signals and adds a MEMS part's errors.
 
+    One system serves N IMUs sampled at the same rate (one Python update per sample for
+    all of them: six separate models cost six callbacks per tick; benchmarks/).
     Input ports: ``accel_true``, ``gyro_true`` (sensor frame), ``noise`` (12 independent
     unit Gaussians: white accel, white gyro, accel bias walk, gyro bias walk).
     Output ports: ``accel``, ``gyro`` (the held measurements) and ``bias`` (the true
-    accel and gyro biases, 6, for scoring estimators).
+    accel and gyro biases, 6, for scoring estimators).  With N > 1 every port name ends
+    in ``_i`` (``accel_true_0`` ...), ``noise`` has 12 N entries, IMU by IMU, and
+    ``accel_stacked`` / ``gyro_stacked`` (3 N) give all N readings at once.
 
     Discrete noise: a white density N sampled every T has standard deviation N / sqrt(T);
     a bias random walk of density K moves by K sqrt(T) per sample.
     """
 
-    def __init__(self, config: ImuConfig):
+    def __init__(self, config: "ImuConfig | Sequence[ImuConfig]"):
         super().__init__()
-        config.validate()
-        self._config = config
-        self._period = 1.0 / config.rate
-        self._accel_in = self.DeclareVectorInputPort("accel_true", 3)
-        self._gyro_in = self.DeclareVectorInputPort("gyro_true", 3)
-        self._noise_in = self.DeclareVectorInputPort("noise", 12)
-        a, g = config.accel, config.gyro
-        x0 = np.concatenate([np.zeros(6), a.bias, g.bias])
+        configs = [config] if isinstance(config, ImuConfig) else list(config)
+        if not configs:
+            raise SensorConfigError("ImuErrorModel needs at least one ImuConfig")
+        for i, c in enumerate(configs):
+            c.validate(f"imu[{i}]")
+        rates = {c.rate for c in configs}
+        if len(rates) != 1:
+            raise SensorConfigError(f"one ImuErrorModel samples at one rate; got {sorted(rates)} Hz")
+        self._configs = configs
+        self._config = configs[0]
+        n = self._n = len(configs)
+        self._period = 1.0 / configs[0].rate
+        suffix = (lambda i: "") if n == 1 else (lambda i: f"_{i}")
+        self._accel_in = [self.DeclareVectorInputPort(f"accel_true{suffix(i)}", 3) for i in range(n)]
+        self._gyro_in = [self.DeclareVectorInputPort(f"gyro_true{suffix(i)}", 3) for i in range(n)]
+        self._noise_in = self.DeclareVectorInputPort("noise", 12 * n)
+        # State, IMU by IMU: [measurement (accel 3, gyro 3), bias (accel 3, gyro 3)].
+        x0 = np.concatenate([np.concatenate([np.zeros(6), c.accel.bias, c.gyro.bias]) for c in configs])
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         # The first sample exists at t = 0, so nobody reads an all-zero accelerometer.
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclareVectorOutputPort("accel", 3, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[0:3]), prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("gyro", 3, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[3:6]), prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("bias", 6, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[6:12]), prerequisites_of_calc={self.xd_ticket()})
+        xd = {self.xd_ticket()}
+        for i in range(n):
+            for name, lo, size in (("accel", 0, 3), ("gyro", 3, 3), ("bias", 6, 6)):
+                k = 12 * i + lo
+                self.DeclareVectorOutputPort(
+                    f"{name}{suffix(i)}", size,
+                    lambda c, o, k=k, size=size: o.SetFromVector(c.get_discrete_state(self._state).value()[k:k + size]),
+                    prerequisites_of_calc=xd)
+        if n > 1:  # all accelerometers, all gyros, stacked: one port read for N sensors
+            acc = np.concatenate([np.arange(12 * i, 12 * i + 3) for i in range(n)])
+            self.DeclareVectorOutputPort(
+                "accel_stacked", 3 * n,
+                lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[acc]),
+                prerequisites_of_calc=xd)
+            self.DeclareVectorOutputPort(
+                "gyro_stacked", 3 * n,
+                lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[acc + 3]),
+                prerequisites_of_calc=xd)
         sqrt_T = math.sqrt(self._period)
-        self._white = np.array([a.noise_density] * 3 + [g.noise_density] * 3) / sqrt_T
-        self._walk = np.array([a.bias_random_walk] * 3 + [g.bias_random_walk] * 3) * sqrt_T
-        self._scale = 1.0 + np.array(list(a.scale_error) + list(g.scale_error))
-        self._full = np.array([a.full_scale] * 3 + [g.full_scale] * 3)
-        self._lsb = np.array([a.lsb] * 3 + [g.lsb] * 3)
+
+        def per_axis(f):
+            return np.concatenate([[f(c.accel)] * 3 + [f(c.gyro)] * 3 for c in configs])
+
+        self._white = per_axis(lambda e: e.noise_density) / sqrt_T
+        self._walk = per_axis(lambda e: e.bias_random_walk) * sqrt_T
+        self._scale = 1.0 + np.concatenate([list(c.accel.scale_error) + list(c.gyro.scale_error) for c in configs])
+        self._full = per_axis(lambda e: e.full_scale)
+        self._lsb = per_axis(lambda e: e.lsb)
         self._quantized = (self._lsb > 0) if np.any(self._lsb > 0) else None
+        # Index maps between the state layout (12 per IMU) and the measurement (6 per IMU).
+        self._meas = np.concatenate([np.arange(12 * i, 12 * i + 6) for i in range(n)])
+        self._bias = self._meas + 6
+        self._white_noise = self._meas  # the noise vector has the same 12-per-IMU layout
+        self._walk_noise = self._bias
 
     @property
     def period(self) -> float:
         return self._period
 
+    @property
+    def num_imus(self) -> int:
+        return self._n
+
     def _measure(self, context, bias, noise):
-        true = np.concatenate([self._accel_in.Eval(context), self._gyro_in.Eval(context)])
-        m = self._scale * true + bias + self._white * noise[0:6]
+        true = np.concatenate([v for a, g in zip(self._accel_in, self._gyro_in)
+                               for v in (a.Eval(context), g.Eval(context))])
+        m = self._scale * true + bias + self._white * noise[self._white_noise]
         m = np.minimum(np.maximum(m, -self._full), self._full)
         if self._quantized is not None:
             q = self._quantized
             m[q] = np.round(m[q] / self._lsb[q]) * self._lsb[q]
         return m
 
+    def _write(self, discrete_state, m, bias):
+        x = np.empty(12 * self._n)
+        x[self._meas] = m
+        x[self._bias] = bias
+        discrete_state.set_value(self._state, x)
+
     def _initialize(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).value()
-        bias = x[6:12]
-        discrete_state.set_value(self._state, np.concatenate([self._measure(context, bias, np.zeros(12)), bias]))
+        bias = context.get_discrete_state(self._state).value()[self._bias]
+        self._write(discrete_state, self._measure(context, bias, np.zeros(12 * self._n)), bias)
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).value()
         noise = self._noise_in.Eval(context)
-        bias = x[6:12] + self._walk * noise[6:12]
-        discrete_state.set_value(self._state, np.concatenate([self._measure(context, bias, noise), bias]))
+        bias = x[self._bias] + self._walk * noise[self._walk_noise]
+        self._write(discrete_state, self._measure(context, bias, noise), bias)
 
 
 @dataclass
@@ -195,41 +243,77 @@ def add_imu(
     config: Optional[ImuConfig] = None,
 ) -> ImuHandles:
     """Add one IMU at ``mount`` (pose on the cube body) sampled at ``config.rate``."""
-    config = config or ImuConfig(rate=mount.rate)
-    config.validate(f"imu '{mount.name}'")
+    return add_imus(builder, cube, [mount], [config])[0]
+
+
+def add_imus(
+    builder: DiagramBuilder,
+    cube: CubePlant,
+    mounts: Sequence[ImuMount],
+    configs: Optional[Sequence[Optional[ImuConfig]]] = None,
+) -> List[ImuHandles]:
+    """Add IMUs at ``mounts``; those sampled at the same rate share one error model.
+
+    Each IMU keeps its own Drake Accelerometer, Gyroscope and RandomSource (so a seed
+    gives the same noise however they are grouped); a Multiplexer feeds the noise to
+    the shared model.
+    """
+    configs = list(configs) if configs is not None else [None] * len(mounts)
+    if len(configs) != len(mounts):
+        raise SensorConfigError(f"add_imus: {len(mounts)} mounts but {len(configs)} configs")
+    configs = [c or ImuConfig(rate=m.rate) for m, c in zip(mounts, configs)]
     side = cube.robot.cube_side
-    if any(not (0.0 <= c <= side) for c in mount.xyz):
-        raise SensorConfigError(
-            f"imu '{mount.name}'.xyz {list(mount.xyz)} lies outside the body [0, {side}]^3"
-        )
     plant = cube.plant
-    X_BS = mount_pose(mount)
     gravity = plant.gravity_field().gravity_vector()
-    accel = builder.AddSystem(Accelerometer(cube.body, X_BS, gravity))
-    accel.set_name(f"{mount.name}_accelerometer")
-    gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
-    gyro.set_name(f"{mount.name}_gyroscope")
-    builder.Connect(plant.get_body_poses_output_port(), accel.get_body_poses_input_port())
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.get_body_velocities_input_port())
-    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
-    builder.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
-    errors = builder.AddSystem(ImuErrorModel(config))
-    errors.set_name(f"{mount.name}_errors")
-    noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / config.rate))
-    noise.set_name(f"{mount.name}_noise")
-    builder.Connect(accel.get_measurement_output_port(), errors.GetInputPort("accel_true"))
-    builder.Connect(gyro.get_measurement_output_port(), errors.GetInputPort("gyro_true"))
-    builder.Connect(noise.get_output_port(), errors.GetInputPort("noise"))
-    return ImuHandles(
-        name=mount.name,
-        X_BS=X_BS,
-        accel=errors.GetOutputPort("accel"),
-        gyro=errors.GetOutputPort("gyro"),
-        bias=errors.GetOutputPort("bias"),
-        error_model=errors,
-        rate=config.rate,
-    )
+    ideal = []
+    for mount, config in zip(mounts, configs):
+        config.validate(f"imu '{mount.name}'")
+        if any(not (0.0 <= c <= side) for c in mount.xyz):
+            raise SensorConfigError(
+                f"imu '{mount.name}'.xyz {list(mount.xyz)} lies outside the body [0, {side}]^3"
+            )
+        X_BS = mount_pose(mount)
+        accel = builder.AddSystem(Accelerometer(cube.body, X_BS, gravity))
+        accel.set_name(f"{mount.name}_accelerometer")
+        gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
+        gyro.set_name(f"{mount.name}_gyroscope")
+        builder.Connect(plant.get_body_poses_output_port(), accel.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.get_body_velocities_input_port())
+        builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+        builder.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
+        noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / config.rate))
+        noise.set_name(f"{mount.name}_noise")
+        ideal.append((X_BS, accel, gyro, noise))
+    handles: List[Optional[ImuHandles]] = [None] * len(mounts)
+    for rate in dict.fromkeys(c.rate for c in configs):
+        group = [i for i, c in enumerate(configs) if c.rate == rate]
+        errors = builder.AddSystem(ImuErrorModel([configs[i] for i in group]))
+        errors.set_name(f"{mounts[group[0]].name}_errors" if len(group) == 1
+                        else f"imu_errors_{int(rate) if float(rate).is_integer() else rate}hz")
+        sfx = (lambda k: "") if len(group) == 1 else (lambda k: f"_{k}")
+        if len(group) == 1:
+            builder.Connect(ideal[group[0]][3].get_output_port(), errors.GetInputPort("noise"))
+        else:
+            mux = builder.AddSystem(Multiplexer([12] * len(group)))
+            mux.set_name(errors.get_name() + "_noise")
+            for k, i in enumerate(group):
+                builder.Connect(ideal[i][3].get_output_port(), mux.get_input_port(k))
+            builder.Connect(mux.get_output_port(), errors.GetInputPort("noise"))
+        for k, i in enumerate(group):
+            X_BS, accel, gyro, _ = ideal[i]
+            builder.Connect(accel.get_measurement_output_port(), errors.GetInputPort(f"accel_true{sfx(k)}"))
+            builder.Connect(gyro.get_measurement_output_port(), errors.GetInputPort(f"gyro_true{sfx(k)}"))
+            handles[i] = ImuHandles(
+                name=mounts[i].name,
+                X_BS=X_BS,
+                accel=errors.GetOutputPort(f"accel{sfx(k)}"),
+                gyro=errors.GetOutputPort(f"gyro{sfx(k)}"),
+                bias=errors.GetOutputPort(f"bias{sfx(k)}"),
+                error_model=errors,
+                rate=rate,
+            )
+    return handles
 
 
 # ----------------------------------------------------------------------------- encoder

@@ -167,10 +167,11 @@ def test_multi_accelerometer_up_is_exact_for_any_rotation_about_the_pivot():
         up_B *= 9.81 / np.linalg.norm(up_B)
         w, a = rng.normal(size=3) * 5, rng.normal(size=3) * 50
         Rt = skew(a) + skew(w) @ skew(w)
-        for i, X in enumerate(poses):
-            m_B = Rt @ X.translation() + up_B  # specific force at the sensor, body frame
-            est.GetInputPort(f"accel_{i}").FixValue(ctx, X.rotation().matrix().T @ m_B)
-            est.GetInputPort(f"gyro_{i}").FixValue(ctx, X.rotation().matrix().T @ w)
+        # The specific force at each sensor (body frame), read in its own frame.
+        est.GetInputPort("accels").FixValue(ctx, np.concatenate(
+            [X.rotation().matrix().T @ (Rt @ X.translation() + up_B) for X in poses]))
+        est.GetInputPort("gyros").FixValue(ctx, np.concatenate(
+            [X.rotation().matrix().T @ w for X in poses]))
         up, omega = est.measure(ctx)
         np.testing.assert_allclose(up, up_B, atol=1e-10)
         np.testing.assert_allclose(omega, w, atol=1e-12)

@@ -19,7 +19,6 @@ trajectory (``tests/test_control.py``), and benchmarks/ measure the difference.
 
 from typing import Optional, Tuple
 
-import numpy as np
 
 from .lqr import LqrController
 
