@@ -19,7 +19,6 @@ trajectory (``tests/test_control.py``), and benchmarks/ measure the difference.
 
 from typing import Optional, Tuple
 
-
 from .lqr import LqrController
 
 BIG = 1e30  # stands in for an infinite torque limit inside symbolic expressions
