@@ -93,7 +93,8 @@ def targets(parts: dict) -> List[dict]:
                     "worst_first_run_s": first[kf], "worst_first_run_scenario": kf,
                     "import_s": parts["analysis"].get("import_s")})
     sw = parts.get("sweep") or {}
-    sp = (sw.get("speedup") or {}).get("2")
+    # The package's own runner (cubli_drake.parallel.JobRunner) is what a sweep uses.
+    sp = ((sw.get("package") or {}).get("speedup") or {}).get("2") or (sw.get("speedup") or {}).get("2")
     if sp:
         out.append({"target": f"sweep speed-up on 2 processes >= {TARGET_SWEEP_SPEEDUP}x",
                     "measured": sp["speedup"], "met": sp["speedup"] >= TARGET_SWEEP_SPEEDUP,

@@ -17,6 +17,9 @@ below 2 the cores are not independent (hyper-threads, a shared or oversubscribed
 and no code change reaches a 1.8x sweep speed-up; ``speedup_vs_machine`` is the sweep's
 speed-up divided by it.
 
+``package``: the same batches on the package's own ``cubli_drake.parallel.JobRunner``
+(what the sweeps, the ROA and sysid use; it sets one BLAS thread per worker).
+
 ``blas1``: the same batches with OPENBLAS_NUM_THREADS, OMP_NUM_THREADS and
 MKL_NUM_THREADS set to 1 in the workers.  numpy's bundled OpenBLAS starts a thread per
 core that spins for a while after each call it parallelizes; ``helper_thread_cpu_s_per_run``
@@ -55,6 +58,14 @@ def _worker_init(repo: str) -> None:
 def _ready(_) -> float:
     time.sleep(0.3)  # holds the worker so that every worker gets one
     return time.perf_counter()
+
+
+def _ready_with_package(_) -> float:
+    """``_ready`` after importing what a run imports (a 1-process JobRunner runs in this
+    process, which has not imported it yet; a spawned worker has not either)."""
+    import cubli_drake.simulate  # noqa: F401
+
+    return _ready(_)
 
 
 def _helper_thread_cpu() -> float:
@@ -146,6 +157,30 @@ def batch(workers: int, jobs, blas_threads: Optional[int] = None) -> Dict[str, o
             "balanced": sum(r["balanced"] for r in runs), "runs": len(jobs)}
 
 
+def batch_package(workers: int, jobs) -> Dict[str, object]:
+    """One batch on the package's own ``cubli_drake.parallel.JobRunner`` (what ``sweep``,
+    the ROA and sysid use): spawn pool, one BLAS thread per worker."""
+    import sys
+
+    sys.path.insert(0, str(C.REPO))
+    from cubli_drake.parallel import JobRunner
+
+    t0 = time.perf_counter()
+    with JobRunner(processes=workers) as runner:
+        runner.map(_ready_with_package, list(range(workers)))
+        t1 = time.perf_counter()
+        runs = runner.map(one_run, jobs)
+        t2 = time.perf_counter()
+    startup = t1 - t0 - 0.3  # the hold in _ready is not start-up
+    wall = t2 - t1
+    return {"workers": workers, "startup_s": startup, "batch_wall_s": wall,
+            "runs_per_s": len(jobs) / wall, "cold_runs_per_s": len(jobs) / (wall + startup),
+            "sum_run_wall_s": sum(r["run_wall_s"] for r in runs),
+            "cpu_fraction": sum(r["run_cpu_s"] for r in runs) / sum(r["run_wall_s"] for r in runs),
+            "helper_thread_cpu_s_per_run": sum(r["helper_thread_cpu_s"] for r in runs) / len(runs),
+            "balanced": sum(r["balanced"] for r in runs), "runs": len(jobs)}
+
+
 def _summarize(bs: List[dict], cpu: List[float]) -> Dict[str, object]:
     return {
         "runs_per_s": C.spread([b["runs_per_s"] for b in bs]),
@@ -185,13 +220,14 @@ def run(n_runs: int = 8, repeats: int = 3, duration: Optional[float] = None,
     variants = {"default": None}
     if blas_variant:
         variants["blas1"] = 1
+    variants["package"] = "package"  # cubli_drake.parallel.JobRunner
     per = {v: {w: [] for w in worker_counts} for v in variants}
     cpu: Dict[int, List[float]] = {w: [] for w in worker_counts}
     t_all = time.perf_counter()
     for rep in range(repeats):
         for w in worker_counts:  # interleaved, so that drift hits all alike
             for v, threads in variants.items():
-                b = batch(w, jobs, threads)
+                b = batch_package(w, jobs) if threads == "package" else batch(w, jobs, threads)
                 per[v][w].append(b)
                 C.log(f"[sweep_speed] repeat {rep + 1}/{repeats}, {w} process(es), BLAS {v}: "
                       f"{b['runs_per_s']:.2f} runs/s (start-up {b['startup_s']:.2f} s, "
@@ -210,6 +246,9 @@ def run(n_runs: int = 8, repeats: int = 3, duration: Optional[float] = None,
         ob = {str(w): _summarize(per["blas1"][w], []) for w in worker_counts}
         result["blas1"] = {"env": {k: "1" for k in BLAS_VARS}, "workers": ob,
                            "speedup": _speedup(ob, worker_counts, base)}
+    pk = {str(w): _summarize(per["package"][w], []) for w in worker_counts}
+    result["package"] = {"runner": "cubli_drake.parallel.JobRunner", "workers": pk,
+                         "speedup": _speedup(pk, worker_counts, base)}
     result["benchmark_wall_s"] = time.perf_counter() - t_all
     return result
 
@@ -225,6 +264,8 @@ def print_table(result: dict, file=None) -> None:
     variants = [("default", result["workers"], result["speedup"])]
     if "blas1" in result:
         variants.append(("BLAS 1 thread", result["blas1"]["workers"], result["blas1"]["speedup"]))
+    if "package" in result:
+        variants.append(("JobRunner", result["package"]["workers"], result["package"]["speedup"]))
     for label, workers, speedup in variants:
         for w, r in workers.items():
             sp = speedup.get(w, {})

@@ -87,12 +87,7 @@ class JobRunner:
         if self.scheduler:
             self._client = _connect(self.scheduler)
         elif self.processes > 1:
-            # One BLAS thread per worker: numpy's OpenBLAS threads fight the other workers
-            # for the cores (measured: 10-36 % more runs per second; benchmarks/README.md).
-            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-                os.environ.setdefault(var, "1")
-            ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx)
+            self._pool = _spawn_pool(self.processes)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -130,6 +125,33 @@ class JobRunner:
             if bar:
                 bar.update()
         return out
+
+
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _spawn_pool(processes: int) -> ProcessPoolExecutor:
+    """A spawn-context pool whose workers all start now, with one BLAS thread each.
+
+    numpy's OpenBLAS threads fight the other workers for the cores (measured: 10-36 %
+    more runs per second with one; benchmarks/README.md).  A spawned worker copies the
+    environment when it starts, so the variables are set only while the workers start,
+    unless the user set them, and this process's own environment is left as it was.
+    """
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
+    for k, v in saved.items():
+        if v is None:
+            os.environ[k] = "1"
+    try:
+        pool = ProcessPoolExecutor(max_workers=processes, mp_context=multiprocessing.get_context("spawn"))
+        # One task per worker at once makes the pool start every worker now.
+        for f in [pool.submit(os.getpid) for _ in range(processes)]:
+            f.result()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+    return pool
 
 
 def _connect(address: str):

@@ -71,3 +71,18 @@ def test_progress_bar_in_a_log_writes_a_line_per_tenth():
     lines = out.getvalue().splitlines()
     assert len(lines) == 11  # 0/10 ... 10/10
     assert lines[-1].startswith("[roa] |" + "#" * 24 + "| 100/100")
+
+
+def _blas_threads(_):
+    import os
+
+    return os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_workers_get_one_blas_thread_and_the_parent_environment_is_untouched(monkeypatch):
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    with JobRunner(processes=2) as runner:
+        assert runner.map(_blas_threads, range(4)) == ["1"] * 4
+    import os
+
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
