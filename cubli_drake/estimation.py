@@ -274,7 +274,6 @@ class ComplementaryFilter(TiltFusion):
         self._accel = self.DeclareVectorInputPort("accel", 3)
         self._gyro = self.DeclareVectorInputPort("gyro", 3)
         self._prev = self.DeclareDiscreteState(3)  # last bias-corrected rate
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._remember)
 
     def _rate(self, context):
         return self._R_BS @ self._gyro.Eval(context)
@@ -282,7 +281,10 @@ class ComplementaryFilter(TiltFusion):
     def rate(self, context) -> np.ndarray:
         return self._rate(context)
 
-    def _remember(self, context, discrete_state):
+    def _update(self, context, discrete_state):
+        # One callback per tick: the fusion step, then the rate for the next alpha (both
+        # from this tick's inputs and the state before the update).
+        super()._update(context, discrete_state)
         w = self._rate(context) - self._bias(self._state(context))
         if math.isfinite(float(w.sum())):
             discrete_state.set_value(self._prev, w)

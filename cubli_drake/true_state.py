@@ -18,6 +18,7 @@ class TrueState(LeafSystem):
         self._plant = plant
         self._body = cube.body
         self._scratch = plant.CreateDefaultContext()
+        self._last = None
         nq, nv = plant.num_positions(), plant.num_velocities()
         self._wq = [j.position_start() for j in cube.wheel_joints]
         self._wv = [nq + j.velocity_start() for j in cube.wheel_joints]
@@ -29,7 +30,12 @@ class TrueState(LeafSystem):
         self.DeclareVectorOutputPort("wheel_speed", n, lambda c, o: o.SetFromVector(self._state.Eval(c)[self._wv]))
 
     def _set(self, context):
-        self._plant.SetPositionsAndVelocities(self._scratch, self._state.Eval(context))
+        # Both outputs are read at the same tick: set the scratch state (which discards
+        # its cached kinematics) only when it changed.
+        x = self._state.Eval(context)
+        if self._last is None or not np.array_equal(x, self._last):
+            self._plant.SetPositionsAndVelocities(self._scratch, x)
+            self._last = np.array(x)
 
     def _quaternion(self, context, out):
         self._set(context)

@@ -61,6 +61,7 @@ spins about body axis i; tau_i > 0 accelerates wheel i, the body feels -tau_i.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple, Union
@@ -112,7 +113,7 @@ def yaw_twist(q: np.ndarray) -> float:
 
 def _normalized(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, float)
-    n = np.linalg.norm(q)
+    n = math.sqrt(float(q @ q))
     if not (math.isfinite(n) and n > 0):
         raise ValueError(f"quaternion {q!r} has no direction")
     return q / n
@@ -151,11 +152,12 @@ class CubeModel:
         return cls(mp.mass, np.asarray(mp.p_BoBcm, float).copy(), np.asarray(mp.I_O, float).copy(),
                    np.asarray(mp.wheel_axial, float).copy(), _check("gravity", gravity))
 
-    @property
+    @functools.cached_property
     def Ibar_c(self) -> np.ndarray:
+        """(Cached: the controllers use it at every tick.)"""
         return self.I_O - np.diag(self.I_w)
 
-    @property
+    @functools.cached_property
     def up_B(self) -> np.ndarray:
         """The body direction that points up at the corner equilibrium (r_c / |r_c|)."""
         return self.r_c / np.linalg.norm(self.r_c)
