@@ -86,17 +86,20 @@ def sweep(results: List[dict]) -> str:
     for r in results:
         s = r["parts"]["sweep"]
         if "error" in s:
-            rows.append([_label(r), "error", "", "", "", "", ""])
+            rows.append([_label(r), "error", "", "", "", "", "", ""])
             continue
         w = s["workers"]
         b = s.get("blas1", {})
+        pk = s.get("package", {})
         rows.append([_label(r), C.fmt(w["1"]["runs_per_s"]["median"], 2), C.fmt(w["2"]["runs_per_s"]["median"], 2),
                      C.fmt(s["speedup"]["2"]["speedup"], 2),
                      C.fmt(b.get("speedup", {}).get("2", {}).get("speedup"), 2),
+                     C.fmt(pk.get("speedup", {}).get("2", {}).get("speedup"), 2),
                      C.fmt(s["speedup"]["2"].get("machine_speedup"), 2),
                      C.fmt(w["1"]["helper_thread_cpu_s_per_run"]["median"], 3)])
     return md_table(["", "runs/s, 1 process", "runs/s, 2 processes", "speed-up",
-                     "speed-up, BLAS 1 thread", "machine's pure-Python speed-up",
+                     "speed-up, BLAS 1 thread", "speed-up, package JobRunner",
+                     "machine's pure-Python speed-up",
                      "OpenBLAS thread CPU s per run"], rows)
 
 
