@@ -124,6 +124,18 @@ def cpu_baseline(workers: int, tasks: int, n: int = 3_000_000) -> float:
 BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def _batch_result(workers: int, t0: float, t1: float, t2: float, runs: List[dict]) -> Dict[str, object]:
+    """A batch's figures from its times: pool created at t0, warm at t1, done at t2."""
+    startup = t1 - t0 - 0.3  # the hold in _ready is not start-up
+    wall = t2 - t1
+    return {"workers": workers, "startup_s": startup, "batch_wall_s": wall,
+            "runs_per_s": len(runs) / wall, "cold_runs_per_s": len(runs) / (wall + startup),
+            "sum_run_wall_s": sum(r["run_wall_s"] for r in runs),
+            "cpu_fraction": sum(r["run_cpu_s"] for r in runs) / sum(r["run_wall_s"] for r in runs),
+            "helper_thread_cpu_s_per_run": sum(r["helper_thread_cpu_s"] for r in runs) / len(runs),
+            "balanced": sum(r["balanced"] for r in runs), "runs": len(runs)}
+
+
 def batch(workers: int, jobs, blas_threads: Optional[int] = None) -> Dict[str, object]:
     """One batch on a fresh pool; ``blas_threads`` sets the BLAS thread variables that the
     spawned workers inherit (numpy reads them when it is imported)."""
@@ -147,14 +159,7 @@ def batch(workers: int, jobs, blas_threads: Optional[int] = None) -> Dict[str, o
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    startup = t1 - t0 - 0.3  # the hold in _ready is not start-up
-    wall = t2 - t1
-    return {"workers": workers, "startup_s": startup, "batch_wall_s": wall,
-            "runs_per_s": len(jobs) / wall, "cold_runs_per_s": len(jobs) / (wall + startup),
-            "sum_run_wall_s": sum(r["run_wall_s"] for r in runs),
-            "cpu_fraction": sum(r["run_cpu_s"] for r in runs) / sum(r["run_wall_s"] for r in runs),
-            "helper_thread_cpu_s_per_run": sum(r["helper_thread_cpu_s"] for r in runs) / len(runs),
-            "balanced": sum(r["balanced"] for r in runs), "runs": len(jobs)}
+    return _batch_result(workers, t0, t1, t2, runs)
 
 
 def batch_package(workers: int, jobs) -> Dict[str, object]:
@@ -171,14 +176,7 @@ def batch_package(workers: int, jobs) -> Dict[str, object]:
         t1 = time.perf_counter()
         runs = runner.map(one_run, jobs)
         t2 = time.perf_counter()
-    startup = t1 - t0 - 0.3  # the hold in _ready is not start-up
-    wall = t2 - t1
-    return {"workers": workers, "startup_s": startup, "batch_wall_s": wall,
-            "runs_per_s": len(jobs) / wall, "cold_runs_per_s": len(jobs) / (wall + startup),
-            "sum_run_wall_s": sum(r["run_wall_s"] for r in runs),
-            "cpu_fraction": sum(r["run_cpu_s"] for r in runs) / sum(r["run_wall_s"] for r in runs),
-            "helper_thread_cpu_s_per_run": sum(r["helper_thread_cpu_s"] for r in runs) / len(runs),
-            "balanced": sum(r["balanced"] for r in runs), "runs": len(jobs)}
+    return _batch_result(workers, t0, t1, t2, runs)
 
 
 def _summarize(bs: List[dict], cpu: List[float]) -> Dict[str, object]:

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from typing import List, Optional
 
 import numpy as np
-import scipy.linalg
 
 from .analysis import controllability_gramian, linearize
+from .control.lqr import zoh  # (A_d, B_d) by expm([[A, B], [0, 0]] h)
 
 # Paper 000 eq. (13), (14), (15), (18), as printed.
 W_C_PRINTED = np.array([[0.001, 0.0, -0.003], [0.0, 0.2367, -3.8605], [-0.003, -3.8605, 65.3239]])
@@ -53,15 +53,6 @@ def paper000_model(joint_damping: bool = True) -> PaperModel:
         raise AssertionError(f"the plant's dynamics depend on the wheel angle: {lin.A[:, dropped]}")
     kt = load_robot("cube1d").motor.torque_constant  # N m / A; paper 000 Table 1
     return PaperModel(A=lin.A[np.ix_(keep, keep)], B=lin.B[keep, :] * kt, torque_constant=kt)
-
-
-def zoh(A: np.ndarray, B: np.ndarray, period: float):
-    """(A_d, B_d) by the block exponential expm([[A, B], [0, 0]] h)."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * period)
-    return E[:n, :n], E[:n, n:]
 
 
 def implied_period(entry_of_period, printed: float, lo: float = 1e-4, hi: float = 0.2) -> Optional[float]:
