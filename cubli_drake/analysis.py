@@ -5,6 +5,7 @@ named equilibrium (``cubli_drake.plant.EQUILIBRIA``); nothing here re-derives th
 dynamics by hand.  Closed-form values from the papers are checked against it in tests.
 """
 
+import math
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence
 
@@ -341,11 +342,13 @@ def pbh_uncontrollable(
     return out
 
 
-def _cluster_eigenvalues(ev: np.ndarray, tol: float) -> List[tuple]:
-    """Group numerically equal eigenvalues: [(mean, multiplicity)], sorted by real part.
+def _cluster_eigenvalues(ev: np.ndarray, tol: float) -> List[List[complex]]:
+    """Group numerically equal eigenvalues (lists of the raw roots), sorted by real part.
 
-    A Jordan block (an angle and its rate at a neutral equilibrium) splits into roots
-    ~sqrt(eps |A|) apart; they are one eigenvalue for the PBH test.
+    A 2x2 Jordan block (an angle and its rate at a neutral equilibrium) splits into
+    roots ~sqrt(eps |A|) apart; ``tol`` is a small multiple of that, far below the
+    spacing of distinct poles (a stiff contact model has |A| ~ 1e6 and wheel-damping
+    poles 0.085 from zero).
     """
     left = list(_sorted(ev))
     out = []
@@ -353,12 +356,13 @@ def _cluster_eigenvalues(ev: np.ndarray, tol: float) -> List[tuple]:
         e = left.pop(0)
         group = [e] + [f for f in left if abs(f - e) <= tol]
         left = [f for f in left if abs(f - e) > tol]
-        out.append((complex(np.mean(group)), len(group)))
+        out.append([complex(g) for g in group])
     return out
 
 
-# Relative tolerance of the PBH rank.  Exactly uncontrollable modes give sigma_min ~1e-16;
-# the weakest controllable ones (the cube pressed on the floor, discrete plant) ~1e-11.
+# Relative tolerance of the PBH rank.  Exactly uncontrollable modes give sigma_min ~1e-16
+# (1e-24 on stiff contact models); the weakest controllable ones (the cube pressed on the
+# floor, discrete plant) ~1e-11.
 PBH_RTOL = 1e-13
 
 
@@ -371,27 +375,34 @@ def pbh_table(
     deficiency is the number of independent uncontrollable eigenvectors there.  Columns
     are scaled as in ``controllable_basis`` (A by |A|, each input on its own), and
     ``sigma_min`` is the smallest singular value of the scaled matrix, a measure of how
-    weakly a mode is controllable.  Eigenvalues are listed in continuous time (s = log z
-    / h for a discrete model) with their algebraic multiplicity.
+    weakly a mode is controllable.  Numerically equal roots (``_cluster_eigenvalues``)
+    are listed once with their algebraic multiplicity; the test is made at each root and
+    at their mean, and the worst result is reported.  Eigenvalues are given in
+    continuous time (s = log z / h for a discrete model).
     """
     n = A.shape[0]
     norm_A = max(np.linalg.norm(A, 2), 1e-300)
     cols = np.linalg.norm(B, axis=0)
     Bs = B[:, cols > 0] / cols[cols > 0]
     ev = np.linalg.eigvals(A)
+    tol = 100.0 * math.sqrt(np.finfo(float).eps * max(1.0, norm_A))
     out = []
-    for lam, mult in _cluster_eigenvalues(ev, tol=1e-6 * max(1.0, norm_A)):
-        M = np.hstack([(lam * np.eye(n) - A) / norm_A, Bs])
-        sv = np.linalg.svd(M, compute_uv=False)
-        rank = int(np.sum(sv > rtol * sv[0]))
+    for group in _cluster_eigenvalues(ev, tol):
+        lam = complex(np.mean(group))
+        worst_rank, worst_sigma = n, math.inf
+        for point in [lam] + (group if len(group) > 1 else []):
+            M = np.hstack([(point * np.eye(n) - A) / norm_A, Bs])
+            sv = np.linalg.svd(M, compute_uv=False)
+            worst_rank = min(worst_rank, int(np.sum(sv > rtol * sv[0])))
+            worst_sigma = min(worst_sigma, float(sv[n - 1] / sv[0]))
         ct = np.log(lam) / time_step if time_step > 0 else lam
         out.append({
             "eigenvalue": [float(ct.real), float(ct.imag)],
-            "multiplicity": mult,
-            "pbh_rank": rank,
-            "deficiency": n - rank,
-            "sigma_min": float(sv[n - 1] / sv[0]),
-            "controllable": rank == n,
+            "multiplicity": len(group),
+            "pbh_rank": worst_rank,
+            "deficiency": n - worst_rank,
+            "sigma_min": worst_sigma,
+            "controllable": worst_rank == n,
         })
     return out
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import List, Optional
 
 import numpy as np
+import scipy.linalg
 
 from .analysis import controllability_gramian, linearize
 from .control.lqr import zoh  # (A_d, B_d) by expm([[A, B], [0, 0]] h)
@@ -57,7 +58,8 @@ def paper000_model(joint_damping: bool = True) -> PaperModel:
 
 def implied_period(entry_of_period, printed: float, lo: float = 1e-4, hi: float = 0.2) -> Optional[float]:
     """The smallest h in [lo, hi] s at which ``entry_of_period(h)`` equals the printed
-    value (to its printed precision); None if no h does."""
+    value exactly (bisection); None if no h does.  (At its printed precision an entry
+    allows a range of h: A_d(2,3) = 0.0002 holds from 3.9 to 6.6 ms.)"""
     grid = np.geomspace(lo, hi, 400)
     vals = np.array([entry_of_period(h) for h in grid]) - printed
     for k in range(len(grid) - 1):
@@ -128,6 +130,36 @@ def compare_discretization(model: PaperModel, period: float = CONTROLLER_PERIOD)
     }
 
 
+def model_behind_eq18(period: float = 0.02) -> dict:
+    """The continuous model whose ZOH at ``period`` is eq. (18): A = logm(A_d) / h and
+    B from B_d = int_0^h e^{A r} dr B.  With eq. (12)'s structure (row 1 = [0, 1, 0]),
+    three entries each give the body's inertia about the axle:
+    I = m g l / A(2,1) = C_P / -A(2,2) = K_t / -B(2), with Table 1's m g l, C_P, K_t.
+    A_d(1,2) = 0.0202 ~ h points to h ~ 20 ms.
+    """
+    from .robots import load_robot
+
+    A = scipy.linalg.logm(A_D_PRINTED).real / period
+    n = 3
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n], M[:n, n:] = A, np.eye(n)
+    integral = scipy.linalg.expm(M * period)[:n, n:]
+    B = np.linalg.solve(integral, B_D_PRINTED)
+    structured = A.copy()
+    structured[0] = [0.0, 1.0, 0.0]
+    Ad, Bd = zoh(structured, B.reshape(3, 1), period)
+    spec = load_robot("cube1d")
+    from .plant import GRAVITY
+
+    mgl = (0.723 * 0.095 + 0.162 * 0.11) * GRAVITY  # paper 000 Table 1: m_P l_P + m_w l_w
+    inertia = {"from A(2,1)": mgl / A[1, 0],
+               "from A(2,2)": spec.pivot_damping / -A[1, 1],
+               "from B(2)": spec.motor.torque_constant / -B[1]}
+    return {"period": period, "A": A.tolist(), "B": B.tolist(), "inertia": inertia,
+            "zoh_error_A_d": float(np.max(np.abs(Ad - A_D_PRINTED))),
+            "zoh_error_B_d": float(np.max(np.abs(Bd[:, 0] - B_D_PRINTED)))}
+
+
 def main() -> None:
     model = paper000_model()
     out = {
@@ -136,6 +168,7 @@ def main() -> None:
         "gramian": compare_gramian(model),
         "gramian_at_controller_period": compare_gramian(model, CONTROLLER_PERIOD),
         "discretization": compare_discretization(model),
+        "model_behind_eq18": model_behind_eq18(),
     }
     print(json.dumps(out, indent=1))
 

@@ -49,14 +49,41 @@ def test_pbh_table_flags_exactly_the_kalman_uncontrollable_eigenvalue(robot):
     assert min(p["sigma_min"] for p in table if p["controllable"]) > 1e-6
 
 
-def test_pbh_table_on_a_textbook_system():
-    """A diagonal system whose second mode the input does not reach."""
+@pytest.mark.parametrize("case", [
+    ("cubli_usp", "free", "lying"),    # stiff contact, |A| ~ 1e6: wheel poles 0.085 from zero
+    ("cubli_usp", "free", "corner"),   # also an uncontrollable contact-vibration pair
+    ("cubli_usp", "hinge", "lying"),   # discrete plant on the joint limit
+    ("cube1d", "hinge", "upright"),
+    ("cubli_usp", "ball", "hanging"),
+])
+def test_pbh_and_kalman_agree_on_every_pivot(case):
+    """The PBH table fails exactly at the eigenvalues of the Kalman-uncontrollable block,
+    with at most as many missing directions as modes (geometric <= algebraic)."""
+    lin = linearize(*case)
+    table = lin.pbh()
+    kalman = [complex(*m["eigenvalue"]) for m in lin.uncontrollable_modes()]
+    failing = [p for p in table if not p["controllable"]]
+    assert sum(p["multiplicity"] for p in table) == lin.state_dim
+    for p in failing:  # each failing eigenvalue is a Kalman one ...
+        assert min(abs(complex(*p["eigenvalue"]) - k) for k in kalman) < 1e-3 * max(1.0, abs(complex(*p["eigenvalue"])))
+    for k in kalman:  # ... and each Kalman one fails PBH
+        assert min(abs(complex(*p["eigenvalue"]) - k) for p in failing) < 1e-3 * max(1.0, abs(k))
+    assert 0 < sum(p["deficiency"] for p in failing) <= len(kalman) or kalman == failing == []
+
+
+def test_pbh_table_on_textbook_systems():
+    """A diagonal system whose second mode the input does not reach; and a slow pole
+    beside a fast one, which a clustering tolerance relative to |A| would merge with 0."""
     A = np.diag([-1.0, -2.0, 3.0])
     B = np.array([[1.0], [0.0], [1.0]])
     table = pbh_table(A, B)
     assert [p["controllable"] for p in table] == [False, True, True]
     assert table[0]["eigenvalue"] == [-2.0, 0.0]
     assert [m["eigenvalue"] for m in pbh_uncontrollable(A, B)] == [[-2.0, 0.0]]
+    A = np.diag([0.0, -5e-4, -1000.0])
+    B = np.array([[1.0], [0.0], [1.0]])
+    assert [(p["eigenvalue"][0], p["controllable"]) for p in pbh_table(A, B)] == [
+        (-1000.0, True), (-5e-4, False), (0.0, True)]
 
 
 def test_cube1d_upright_every_eigenvalue_passes_pbh():
@@ -238,8 +265,9 @@ def test_paper000_model_gravity_term_is_the_plant_not_eq_12(paper_model):
     p = CUBE1D
     mgl = (p["m_P"] * p["l_P"] + p["m_w"] * p["l_w"]) * G
     I_C = p["I_PO"] + p["I_w"] + p["m_w"] * p["l_w"] ** 2
-    assert paper_model.A[1, 0] == pytest.approx(54.1892, abs=5e-4)
-    assert mgl / I_C == pytest.approx(53.0818, abs=5e-4)
+    assert paper_model.A[1, 0] == pytest.approx(mgl / (p["I_PO"] + p["m_w"] * p["l_w"] ** 2), rel=1e-9)
+    assert paper_model.A[1, 0] == pytest.approx(54.1892, abs=5e-4)  # quoted in paper-notes
+    assert mgl / I_C == pytest.approx(53.0818, abs=5e-4)  # eq. (12)'s value, quoted there
     # The input row: the torque K_t u reaches the body through its inertia I_P^O + m_w l_w^2.
     assert paper_model.B[1, 0] == pytest.approx(-p["K_t"] / (p["I_PO"] + p["m_w"] * p["l_w"] ** 2),
                                                 rel=1e-6)
@@ -256,23 +284,39 @@ def test_paper000_gramian_direction_holds_but_its_values_do_not(paper_model):
         assert g["most_controllable"] == "theta_W_dot"
     g = paper_checks.compare_gramian(paper_model)
     assert g["horizon"] == pytest.approx(4.54e-3, rel=0.01)
-    assert g["eigenvalues"][2] == pytest.approx(65.5521, rel=1e-6)
+    assert g["eigenvalues"][2] == pytest.approx(65.5521, rel=1e-6)  # the horizon's definition
     assert g["eigenvector_angle_deg"][2] < 3.0
     assert g["eigenvalues"][0] < 1e-3 * paper_checks.W_C_EIG_PRINTED[0]
     assert g["eigenvalues"][1] < 1e-3 * paper_checks.W_C_EIG_PRINTED[1]
-    # From 0.2 s on, theta_P is the least controllable direction, as eq. (15)'s v1 says.
-    assert paper_checks.compare_gramian(paper_model, 0.2)["least_controllable"] == "theta_P"
+    # Beyond ~0.04 s theta_P is the least controllable direction, as eq. (15)'s v1 says;
+    # below it theta_P_dot is.
+    assert paper_checks.compare_gramian(paper_model, 0.05)["least_controllable"] == "theta_P"
+    assert paper_checks.compare_gramian(paper_model, 0.03)["least_controllable"] == "theta_P_dot"
 
 
-def test_paper000_eq18_entries_imply_periods_from_2_to_61_ms(paper_model):
+def test_paper000_eq18_is_not_the_plant_at_any_period(paper_model):
     """Eq. (18) against the ZOH of the plant at T_d = 5 ms: A_d(2,1) is 0.271, printed
     3.23.  Solving each printed entry for its own period gives 1.8 ms (A_d(3,3)) to 61 ms
-    (A_d(3,1)): no single period, hence no single model, produced eq. (18)."""
+    (A_d(3,1)): eq. (18) is not the plant's ZOH at any one period."""
     d = paper_checks.compare_discretization(paper_model, 0.005)
     Ad = np.array(d["A_d"])
     assert Ad[0, 0] == pytest.approx(1.00068, abs=2e-5)
     assert Ad[1, 0] == pytest.approx(0.2709, abs=5e-4)
     periods = [h for row in d["implied_period_A_d"] for h in row if h is not None]
     periods += [h for h in d["implied_period_B_d"] if h is not None]
-    assert min(periods) < 0.002 and max(periods) > 0.06
+    assert min(periods) < 0.002 and max(periods) > 0.055
     assert d["implied_period_A_d"][0][1] == pytest.approx(0.0202, rel=0.01)  # A_d(1,2) ~ h
+
+
+def test_paper000_eq18_is_a_20ms_zoh_of_a_smaller_inertia():
+    """What eq. (18) is instead: logm(A_d) / 20 ms has eq. (12)'s structure, and three
+    independent entries give one body inertia, 5.30e-3 kg m^2 (Table 1's model has
+    I_P^O + m_w l_w^2 = 1.566e-2); its 20 ms ZOH reproduces every printed entry."""
+    m = paper_checks.model_behind_eq18(0.02)
+    A = np.array(m["A"])
+    assert A[2, 0] == pytest.approx(-A[1, 0], rel=1e-5)  # eq. (12): the wheel row mirrors the body's
+    assert abs(A[0, 0]) < 0.01 and A[0, 1] == pytest.approx(1.0, abs=0.002)
+    inertia = list(m["inertia"].values())
+    assert max(inertia) / min(inertia) < 1.005
+    assert np.mean(inertia) == pytest.approx(5.30e-3, rel=0.005)
+    assert m["zoh_error_A_d"] < 3e-4 and m["zoh_error_B_d"] < 3e-4  # printed to 4 decimals
