@@ -180,9 +180,12 @@ def controllability_gramian(
     # for a stable A.)
     k = max(0, int(np.ceil(np.log2(max(np.linalg.norm(A, 1) * horizon, 1e-300)))))
     t0 = horizon / 2.0**k
+    # B scaled to unit norm (W is quadratic in B): the exponential's accuracy is relative
+    # to the whole block, and a large B B^T would swamp e^{A t0} in it.
+    scale = max(np.linalg.norm(B, 2), 1e-300)
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -A
-    M[:n, n:] = B @ B.T
+    M[:n, n:] = (B / scale) @ (B / scale).T
     M[n:, n:] = A.T
     E = scipy.linalg.expm(M * t0)
     W = E[n:, n:].T @ E[:n, n:]
@@ -190,7 +193,7 @@ def controllability_gramian(
     for _ in range(k):
         W = W + Phi @ W @ Phi.T
         Phi = Phi @ Phi
-    return 0.5 * (W + W.T)
+    return 0.5 * (W + W.T) * scale**2
 
 
 def gramian_summary(W: np.ndarray, horizon: float, state_names: Sequence[str]) -> dict:
