@@ -405,7 +405,14 @@ class CornerAttitudeController(LeafSystem):
 
     def reference_at(self, t: float, yaw0: float = 0.0, t0: float = 0.0) -> Reference:
         """q_WR(t) = Rz(yaw0 + psi(t - t0)) q_ref; w_r and w_r_dot in the reference frame."""
-        psi, psi_d, psi_dd = (0.0, 0.0, 0.0) if self.yaw_reference is None else self.yaw_reference(t - t0)
+        if self.yaw_reference is None:  # a fixed reference: one per latched yaw
+            cached = self.__dict__.get("_fixed_reference")
+            if cached is None or cached[0] != yaw0:
+                q = quat_multiply(quat_about_z(yaw0), self.q_ref)
+                cached = (yaw0, Reference(q, np.zeros(3), np.zeros(3)))
+                self.__dict__["_fixed_reference"] = cached
+            return cached[1]
+        psi, psi_d, psi_dd = self.yaw_reference(t - t0)
         q = quat_multiply(quat_about_z(yaw0 + psi), self.q_ref)
         R_RW = quat_to_rotation(q).T
         return Reference(q, R_RW @ (E_Z * psi_d), R_RW @ (E_Z * psi_dd))
