@@ -220,9 +220,10 @@ def cmd_sweep(args) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
+    lo, hi = out["threshold_bracket_rpm"]
     print(f"jump threshold of {out['robot']} with the {out['brake']} brake: "
-          f"{out['threshold_rpm']:.1f} rpm (eq. 23 from the plant: {out['eq23_threshold_rpm']:.1f} rpm, "
-          f"{100 * out['relative_difference']:+.2f} %)")
+          f"{out['threshold_rpm']:.1f} rpm (between {lo:.1f} and {hi:.1f}; eq. 23 from the plant: "
+          f"{out['eq23_threshold_rpm']:.1f} rpm, {100 * out['relative_difference']:+.2f} %)")
     print(f"  {'wheel speed rpm':>16} {'highest tilt deg':>17}  upright?")
     for r in out["runs"]:
         print(f"  {r['speed_rpm']:>16.1f} {r['max_tilt_deg']:>17.2f}  {'yes' if r['reached_upright'] else 'no'}")

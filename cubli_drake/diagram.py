@@ -172,7 +172,7 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = Tr
     plant = cube.plant
     controller = _controller(s, cube)
     cpp = (cpp_controllers and controller is not None
-           and cpp_state_feedback_blocker(controller, s.estimator, s.jump.enabled) is None)
+           and cpp_state_feedback_blocker(controller, cube, s.estimator, s.jump.enabled) is None)
     if controller is not None and not cpp:
         controller.set_name(f"controller_{s.controller.type}")
         b.AddSystem(controller)

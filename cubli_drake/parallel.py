@@ -77,10 +77,9 @@ class JobRunner:
 
     @property
     def workers(self) -> int:
-        """How many jobs run at once."""
+        """How many jobs run at once (on Dask: the cluster's threads, all workers)."""
         if self._client is not None:
-            return max(1, sum(w.get("nthreads", 1)
-                              for w in self._client.scheduler_info()["workers"].values()))
+            return max(1, sum(self._client.nthreads().values()))
         return self.processes
 
     def __enter__(self) -> "JobRunner":
@@ -90,9 +89,10 @@ class JobRunner:
             self._pool = _spawn_pool(self.processes)
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
         if self._pool is not None:
-            self._pool.shutdown()
+            # After a failure, queued jobs are dropped rather than run to no purpose.
+            self._pool.shutdown(cancel_futures=exc_type is not None)
             self._pool = None
         if self._client is not None:
             self._client.close()
@@ -108,10 +108,14 @@ class JobRunner:
 
             futures = self._client.map(fn, jobs, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
-            for f in dask_completed(futures):
-                out[index[f.key]] = f.result()
-                if bar:
-                    bar.update()
+            try:
+                for f in dask_completed(futures):
+                    out[index[f.key]] = f.result()
+                    if bar:
+                        bar.update()
+            except BaseException:
+                self._client.cancel(futures)
+                raise
             return out
         if self._pool is None or len(jobs) == 1:
             for i, j in enumerate(jobs):
@@ -120,10 +124,15 @@ class JobRunner:
                     bar.update()
             return out
         futures = {self._pool.submit(fn, j): i for i, j in enumerate(jobs)}
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            if bar:
-                bar.update()
+        try:
+            for f in as_completed(futures):
+                out[futures[f]] = f.result()
+                if bar:
+                    bar.update()
+        except BaseException:
+            for f in futures:  # a job failed: the error now, not after the rest have run
+                f.cancel()
+            raise
         return out
 
 

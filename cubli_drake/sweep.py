@@ -33,14 +33,18 @@ class ThresholdResult:
     robot: str
     brake: str
     runs: List[JumpRun] = field(default_factory=list)
-    threshold: float = math.nan  # rad/s
+    threshold: float = math.nan  # rad/s, the middle of ``bracket``
     closed_form: float = math.nan  # rad/s, eq. (23) from the plant
+    # (fastest run that fell back, slowest that got up) [rad/s]; its width, which depends
+    # on the grid, ``bisections`` and the number of workers, is the threshold's resolution
+    bracket: tuple = (math.nan, math.nan)
 
     def summary(self) -> dict:
         return {
             "robot": self.robot,
             "brake": self.brake,
             "threshold_rpm": self.threshold * RPM,
+            "threshold_bracket_rpm": [self.bracket[0] * RPM, self.bracket[1] * RPM],
             "eq23_threshold_rpm": self.closed_form * RPM,
             "relative_difference": self.threshold / self.closed_form - 1.0,
             "runs": [{"speed_rpm": r.speed * RPM, "max_tilt_deg": math.degrees(r.max_tilt),
@@ -142,15 +146,23 @@ def jump_threshold(robot: str = "cube1d", brake: str = "ideal", speeds: Optional
         if bracket is None:
             return result
         lo, hi = bracket
+        # Each round splits the bracket among the workers, shrinking it by workers + 1,
+        # until it is 1 / 2^bisections of the grid's; the bound on rounds also ends it
+        # where the speeds' float spacing stops the bracket from shrinking.
         target = (hi - lo) / 2.0**bisections
-        k = 0
-        while hi - lo > target * (1 + 1e-9):
-            k += 1
+        rounds = int(math.ceil(bisections / math.log2(runner.workers + 1))) + 1
+        for k in range(1, rounds + 1):
+            if hi - lo <= target * (1 + 1e-9):
+                break
             pts = list(np.linspace(lo, hi, runner.workers + 2)[1:-1])
             result.runs.extend(runner.map(_job, [(robot, brake, w) for w in pts],
                                           label=f"refinement {k}: {lo * RPM:.1f}-{hi * RPM:.1f} rpm"))
-            lo, hi = _bracket(result.runs)
+            new = _bracket(result.runs)
+            if new == (lo, hi):
+                break
+            lo, hi = new
     result.threshold = 0.5 * (lo + hi)
+    result.bracket = (lo, hi)
     return result
 
 

@@ -214,12 +214,57 @@ def test_cpp_state_feedback_equals_the_python_lqr(robot_file, tilt_deg, start):
 
 
 def test_cpp_state_feedback_refuses_what_it_cannot_do():
+    from pydrake.systems.framework import DiagramBuilder
+
     from cubli_drake.control.lqr import LqrController, design_lqr
     from cubli_drake.control.state_feedback_cpp import cpp_state_feedback_blocker
+    from cubli_drake.plant import PlantConfig, add_cube_plant
+
+    def cube(pivot="hinge", time_step=1e-3, robot="cube1d"):
+        return add_cube_plant(DiagramBuilder(), robot, PlantConfig(pivot=pivot, time_step=time_step))
 
     hinge = LqrController(design_lqr("cube1d", "hinge", "upright", period=0.005))
-    assert cpp_state_feedback_blocker(hinge, "true_state", False) is None
-    assert "estimator 'ahrs'" in cpp_state_feedback_blocker(hinge, "ahrs", False)
-    assert "jump" in cpp_state_feedback_blocker(hinge, "true_state", True)
+    assert cpp_state_feedback_blocker(hinge, cube(), "true_state", False) is None
+    assert "estimator 'ahrs'" in cpp_state_feedback_blocker(hinge, cube(), "ahrs", False)
+    assert "jump" in cpp_state_feedback_blocker(hinge, cube(), "true_state", True)
+    assert "continuous plant" in cpp_state_feedback_blocker(hinge, cube(time_step=0.0), "true_state", False)
+    usp = LqrController(design_lqr("cubli_usp", "hinge", "upright", period=0.005))
+    assert "not the design's" in cpp_state_feedback_blocker(usp, cube("ball", robot="cubli_usp"), "true_state", False)
     corner = LqrController(design_lqr("cubli_eth", "ball", "corner", period=0.005))
-    assert "pivot 'ball'" in cpp_state_feedback_blocker(corner, "true_state", False)
+    assert "pivot 'ball'" in cpp_state_feedback_blocker(corner, cube("ball", robot="cubli_eth"), "true_state", False)
+
+
+def test_true_state_lqr_on_a_continuous_plant_falls_back_to_python():
+    """A discrete SymbolicVectorSystem aborts in a diagram with continuous state, so the
+    continuous sysid plant with the true state keeps the Python controller, and runs."""
+    from cubli_drake.diagram import build_scenario_diagram
+    from cubli_drake.scenario import load_scenario
+    from cubli_drake.simulate import simulate
+
+    s = load_scenario("diagrams/cubli_eth_edge_sysid.yaml")
+    s.estimator = "true_state"
+    s.duration = 0.3
+    assert build_scenario_diagram(s).controller_in_diagram
+    assert not simulate(s).fallen
+
+
+def test_a_robot_without_a_torque_limit_gets_an_unlimited_controller():
+    """torque_limit inf (a spec with none): the PID and LQR build, and the C++ LQR path
+    equals the Python one (its clamp stands in a huge finite bound)."""
+    import math
+
+    from cubli_drake.control.lqr import LqrController, design_lqr
+    from cubli_drake.scenario import load_scenario
+    from cubli_drake.simulate import simulate
+
+    pid = ParallelPid("cube1d", np.eye(3), torque_limit=math.inf)
+    assert pid._limit == math.inf
+    LqrController(design_lqr("cube1d", "hinge", "upright", period=0.005), torque_limit=math.inf)
+    with pytest.raises(ValueError, match="torque_limit: nan"):
+        ParallelPid("cube1d", np.eye(3), torque_limit=math.nan)
+    s = load_scenario("diagrams/cube1d_edge_lqr.yaml")
+    s.duration, s.initial.tilt_deg, s.motor = 1.0, 30.0, False
+    s.controller.torque_limit = 1e9  # effectively none
+    a, b = simulate(s, cpp_controllers=False), simulate(s, cpp_controllers=True)
+    np.testing.assert_allclose(b.states, a.states, atol=1e-9)
+    assert not a.fallen

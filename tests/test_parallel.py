@@ -86,3 +86,32 @@ def test_workers_get_one_blas_thread_and_the_parent_environment_is_untouched(mon
     import os
 
     assert "OPENBLAS_NUM_THREADS" not in os.environ
+
+
+def test_refinement_ends_and_brackets_a_step_threshold(monkeypatch):
+    """A fake brake test whose cube gets up from exactly 287.12 rad/s: the k-section ends
+    even when 2^-bisections is below the speeds' float spacing, and brackets it."""
+    from cubli_drake import sweep
+
+    def fake(robot, brake, speed, duration=1.5):
+        return sweep.JumpRun(speed=speed, max_tilt=0.1 if speed >= 287.12 else -0.3,
+                             reached_upright=speed >= 287.12)
+
+    monkeypatch.setattr(sweep, "jump_once", fake)
+    for bisections in (8, 60):
+        r = jump_threshold("cube1d", "ideal", speeds=[250.0, 300.0], processes=1, bisections=bisections)
+        lo, hi = r.bracket
+        assert lo < 287.12 <= hi
+        assert hi - lo <= max(50.0 / 2**bisections, 1e-12 * hi) * 1.01
+        assert len(r.runs) < 2 + bisections + 3
+
+
+def _fails_on_zero(x):
+    if x == 0:
+        raise ValueError("job 0 failed")
+    return x
+
+
+def test_a_failing_job_raises_its_own_error():
+    with pytest.raises(ValueError, match="job 0 failed"):
+        run_parallel(_fails_on_zero, [0, 1, 2, 3], processes=2)

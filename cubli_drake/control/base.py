@@ -23,10 +23,13 @@ FALL_LIMIT = math.radians(39.0)  # paper 000 section 4.2
 DEFAULT_PERIOD = 0.005  # s; paper 000 section 5, T_d
 
 
-def check_positive(name: str, value: float, allow_zero: bool = False) -> float:
+def check_positive(name: str, value: float, allow_zero: bool = False,
+                   allow_inf: bool = False) -> float:
     ok = value >= 0 if allow_zero else value > 0
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
-        raise ValueError(f"{name}: {value!r} must be {'>= 0' if allow_zero else 'positive'}")
+    finite = math.isfinite(value) or (allow_inf and value == math.inf)
+    if not (isinstance(value, (int, float)) and not math.isnan(value) and finite and ok):
+        raise ValueError(f"{name}: {value!r} must be {'>= 0' if allow_zero else 'positive'}"
+                         f"{'' if allow_inf else ' and finite'}")
     return float(value)
 
 
@@ -44,7 +47,7 @@ class DiscreteController(LeafSystem):
         # silences the controller while it is below 0.5.
         self.enable = self.DeclareVectorInputPort("enable", 1) if gated else None
         self._period = check_positive("period", period)
-        self._limit = check_positive("torque_limit", torque_limit)
+        self._limit = check_positive("torque_limit", torque_limit, allow_inf=True)  # inf: none
         self._fall_limit = check_positive("fall_limit", fall_limit)
         self.quaternion = self.DeclareVectorInputPort("quaternion", 4)
         self.angular_velocity = self.DeclareVectorInputPort("angular_velocity", 3)

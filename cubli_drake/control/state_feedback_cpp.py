@@ -24,11 +24,17 @@ from .lqr import LqrController
 BIG = 1e30  # stands in for an infinite torque limit inside symbolic expressions
 
 
-def cpp_state_feedback_blocker(controller, estimator: str, jump_enabled: bool) -> Optional[str]:
-    """Why ``controller`` cannot run as C++ state feedback (None: it can)."""
+def cpp_state_feedback_blocker(controller, cube, estimator: str, jump_enabled: bool) -> Optional[str]:
+    """Why ``controller`` cannot run as C++ state feedback on ``cube``'s plant (None: it can)."""
     if not isinstance(controller, LqrController):
         return "not an LQR controller"
     d = controller.design
+    if cube.plant.time_step() <= 0:
+        # A discrete SymbolicVectorSystem cannot sit in a diagram with continuous state
+        # (Drake asks every subsystem for time derivatives, and it aborts).
+        return "a continuous plant (time_step 0)"
+    if _state_names(cube.plant) != list(d.state_names):
+        return f"the plant's state is not the design's (pivot {cube.config.pivot!r})"
     if estimator != "true_state":
         return f"estimator {estimator!r} (the C++ path reads the plant state itself)"
     if d.pivot != "hinge":
@@ -58,14 +64,11 @@ def add_cpp_state_feedback(builder, cube, controller: LqrController) -> Tuple[ob
     )
     from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem, ZeroOrderHold
 
-    why = cpp_state_feedback_blocker(controller, "true_state", False)
+    why = cpp_state_feedback_blocker(controller, cube, "true_state", False)
     if why:
         raise ValueError(f"C++ state feedback: {why}")
     d = controller.design
     plant = cube.plant
-    names = list(plant.GetStateNames(False)) if _has_names_arg(plant) else list(plant.GetStateNames())
-    if names != list(d.state_names):
-        raise ValueError(f"C++ state feedback: the plant's state {names} is not the design's {d.state_names}")
     nx, nu = len(d.x0), d.K.shape[0]
     x = [Variable(f"x{i}") for i in range(nx)]
     t = Variable("t")
@@ -97,10 +100,9 @@ def add_cpp_state_feedback(builder, cube, controller: LqrController) -> Tuple[ob
     return hold.get_output_port(), split.get_output_port(1)
 
 
-def _has_names_arg(plant) -> bool:
+def _state_names(plant) -> list:
     try:
-        plant.GetStateNames(False)
-        return True
-    except TypeError:
-        return False
+        return list(plant.GetStateNames(False))
+    except TypeError:  # older signature
+        return list(plant.GetStateNames())
 
