@@ -151,6 +151,17 @@ def _analyze_scenario(args) -> int:
     for m in out.get("margins", []):
         print(f"  margins: {m}")
     print(f"  note: {out.get('note', '')}")
+    if args.roa:
+        cert = out.get("roa_certified_deg")
+        print("  region of attraction (initial tilt at rest):")
+        print(f"    certified  {'-' if cert is None else f'{cert:.2f} deg'}"
+              + (f"  ({out['certificate_note']})" if cert is None else ""))
+        emp = out.get("roa_empirical_deg")
+        if emp is not None:
+            fail = out.get("empirical_first_failure_deg")
+            print(f"    empirical  {emp:.2f} deg recovered, first failure "
+                  f"{'-' if fail is None else f'{fail:.2f} deg'} ({out.get('empirical_runs')} runs)"
+                  + ("; bounded by the controller's fall cut-off" if out.get("empirical_limited_by_fall_limit") else ""))
     return 0 if out["stable"] else 3
 
 

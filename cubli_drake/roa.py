@@ -718,10 +718,15 @@ class EmpiricalRoa:
     non_monotonic: List[float] = field(default_factory=list)  # recovered above a failure
     processes: int = 1
     wall_time_s: float = 0.0
+    fall_limit_deg: float = math.inf  # the controller's fall cut-off (controller.fall_limit_deg)
 
     def summary(self) -> dict:
         return {
             "roa_empirical_deg": float(self.recovered_deg),
+            # Within a resolution step of the fall cut-off, the controller's latch, not the
+            # dynamics, bounds the region.
+            "empirical_limited_by_fall_limit": bool(
+                self.recovered_deg >= self.fall_limit_deg - 1.0 - self.resolution_deg),
             "empirical_first_failure_deg": _finite(self.failed_deg),
             "empirical_resolution_deg": self.resolution_deg,
             "empirical_runs": len(self.runs),
@@ -783,7 +788,7 @@ def empirical_roa(scenario, resolution_deg: float = 0.1, grid_deg: Optional[Sequ
             _report(progress, f"{s.name}: bisection round {k}: [{lo:.3f}, {hi:.3f}] deg")
     odd = sorted(r.tilt_deg for r in runs if r.balanced and r.tilt_deg > hi)
     return EmpiricalRoa(s.name, lo, hi, resolution_deg, runs, odd, pool.workers,
-                        time.perf_counter() - t0)
+                        time.perf_counter() - t0, fall_limit_deg=s.controller.fall_limit_deg)
 
 
 def _bracket(runs: List[Run]) -> Tuple[float, float]:
@@ -803,21 +808,30 @@ def _report(progress: bool, text: str) -> None:
 @dataclass
 class RoaResult:
     scenario: str
-    certificate: Certificate
+    certificate: Optional[Certificate]  # None: not certifiable (``certificate_note`` says why)
     empirical: Optional[EmpiricalRoa]
     wall_time_s: float = 0.0
     source: object = None  # the Scenario analysed
+    certificate_note: str = ""
 
     def summary(self) -> dict:
         """One JSON-ready object; keys ``roa_certified_deg``, ``roa_empirical_deg``,
-        ``rho``, ``solver``, ``taylor_order`` (design.md) and the details."""
-        out = {"scenario": self.scenario, "robot": self.certificate.loop.model.robot,
-               "controller": "lqr"}
-        out.update(self.certificate.summary())
+        ``rho``, ``solver``, ``taylor_order`` (design.md) and the details.  Without a
+        certificate ``roa_certified_deg`` is None and ``certificate_note`` says why."""
+        s = self.source
+        out = {"scenario": self.scenario,
+               "robot": getattr(s, "robot", None) if self.certificate is None
+               else self.certificate.loop.model.robot,
+               "controller": getattr(getattr(s, "controller", None), "type", "lqr")}
+        if self.certificate is not None:
+            out.update(self.certificate.summary())
+        else:
+            out.update({"roa_certified_deg": None, "certificate_note": self.certificate_note})
         if self.empirical is not None:
             out.update(self.empirical.summary())
-            out["certified_inside_empirical"] = bool(
-                out["roa_certified_deg"] <= self.empirical.recovered_deg)
+            out["certified_inside_empirical"] = (
+                None if self.certificate is None
+                else bool(out["roa_certified_deg"] <= self.empirical.recovered_deg))
         else:
             out["roa_empirical_deg"] = None
             out["certified_inside_empirical"] = None
@@ -831,23 +845,36 @@ class RoaResult:
 def roa_analysis(scenario, *, taylor_order: int = 3, solver: Optional[str] = None,
                  gain: str = "continuous", empirical: bool = True, resolution_deg: float = 0.1,
                  processes: Optional[int] = None, progress: bool = False) -> RoaResult:
-    """Both regions of attraction of a hinge LQR scenario (``cubli-drake analyze FILE
-    --closed-loop``).  ``scenario``: a path to a YAML file or a Scenario.
+    """Both regions of attraction of a scenario (``cubli-drake analyze FILE --closed-loop
+    --roa``).  ``scenario``: a path to a YAML file or a Scenario.
+
+    The empirical estimate runs for any balancing scenario; the Lyapunov certificate only
+    for ``SUPPORTED`` ones (elsewhere ``certificate`` is None and ``certificate_note``
+    says why).
 
     taylor_order: of sin in the polynomial model (3; 5 takes minutes).  solver:
     ``Clarabel`` | ``CSDP`` | ``SCS`` (default: the first available).  gain: see
     ``closed_loop_from_scenario``.  empirical: False skips the simulation sweep.
     processes: the sweep's pool size (default: all local cores).  progress: to stderr.
-    Raises NotImplementedError for scenarios other than ``SUPPORTED``.
+    Raises ValueError for a jump scenario (it starts lying, not tilted from balance).
     """
     t0 = time.perf_counter()
     s = _as_scenario(scenario)
-    loop = closed_loop_from_scenario(s, gain=gain)
-    cert = certify(loop, taylor_order=taylor_order, solver=solver, progress=progress)
-    _report(progress, f"certified {math.degrees(cert.certified_tilt):.2f} deg "
-                      f"(rho {cert.rho:.4g}, {cert.solver}, {cert.wall_time_s:.1f} s)")
+    if s.jump.enabled:
+        raise ValueError(f"roa: {s.name} is a jump scenario (it starts lying); the region of "
+                         "attraction is about a balance equilibrium")
+    cert, note = None, ""
+    try:
+        loop = closed_loop_from_scenario(s, gain=gain)
+        cert = certify(loop, taylor_order=taylor_order, solver=solver, progress=progress)
+    except NotImplementedError as e:
+        note = f"no Lyapunov certificate: {e}"
+        _report(progress, note)
+    else:
+        _report(progress, f"certified {math.degrees(cert.certified_tilt):.2f} deg "
+                          f"(rho {cert.rho:.4g}, {cert.solver}, {cert.wall_time_s:.1f} s)")
     emp = empirical_roa(s, resolution_deg, processes=processes, progress=progress) if empirical else None
-    return RoaResult(s.name, cert, emp, time.perf_counter() - t0, source=s)
+    return RoaResult(s.name, cert, emp, time.perf_counter() - t0, source=s, certificate_note=note)
 
 
 # ------------------------------------------------------------------------------ figure

@@ -142,14 +142,38 @@ def test_destabilizing_gain_gives_no_certificate(loop, result):
     assert cert.rho_taylor_unsaturated == 0.0
 
 
-def test_unsupported_scenarios_say_what_is_supported():
-    for name in ("cube1d_balance_pid", "cubli_eth_corner_lqr", "cube1d_jump_balance"):
-        with pytest.raises(NotImplementedError, match="supported: a hinge scenario"):
-            roa.roa_analysis(diagrams_dir() / f"{name}.yaml", empirical=False)
+def test_uncertifiable_scenarios_say_what_is_supported():
+    for name in ("cube1d_balance_pid", "cubli_eth_corner_lqr"):
+        out = roa.roa_analysis(diagrams_dir() / f"{name}.yaml", empirical=False).summary()
+        assert out["roa_certified_deg"] is None
+        assert "supported: a hinge scenario" in out["certificate_note"]
+    with pytest.raises(ValueError, match="jump scenario"):
+        roa.roa_analysis(diagrams_dir() / "cube1d_jump_balance.yaml", empirical=False)
     s = load_scenario(SCENARIO)
     s.controller.lqr_integrator = True
     with pytest.raises(NotImplementedError, match="line of equilibria"):
         roa.closed_loop_from_scenario(s)
+
+
+def test_empirical_roa_of_a_corner_scenario_brackets_recovery():
+    """No certificate for the feedback linearization on the corner, but the empirical
+    region runs on its full diagram (complementary filter, hand hold), and independent
+    runs either side of the bracket recover and fall."""
+    from cubli_drake.simulate import simulate
+
+    s = load_scenario(diagrams_dir() / "cubli_usp_corner_fl.yaml")
+    s.duration = 3.0
+    r = roa.roa_analysis(s, resolution_deg=2.0)
+    out = r.summary()
+    assert out["roa_certified_deg"] is None and out["certified_inside_empirical"] is None
+    lo, hi = out["roa_empirical_deg"], out["empirical_first_failure_deg"]
+    assert 10.0 <= lo < hi <= lo + 2.0 + 1e-9
+    # It recovers up to the 39 deg fall cut-off of paper 000 section 4.2: the latch bounds it.
+    assert out["empirical_limited_by_fall_limit"] == (lo >= s.controller.fall_limit_deg - 3.0)
+    for tilt, recovers in ((lo - 1.0, True), (hi + 1.0, False)):
+        t = roa._sweep_scenario(s)
+        t.initial.tilt_deg = tilt
+        assert simulate(t).summary()["balanced"] == recovers, tilt
 
 
 def test_figure_of_a_tiny_grid(result, tmp_path):
