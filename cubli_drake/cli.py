@@ -18,17 +18,19 @@ def _robot_arg(value: str) -> str:
 
 
 def _sensor_list(value: str) -> tuple:
-    """``--sensors imu,encoder`` -> ("imu", "encoder"); unknown names are refused here."""
+    """``--sensors imu,encoder`` -> ("imu", "encoder"); unknown names are refused here,
+    by the analysis's own check."""
     import argparse
 
-    from .analysis import SENSOR_SETS
+    from .analysis import SENSOR_SETS, AnalysisError, _expand_sensors
 
     names = tuple(v.strip() for v in value.split(",") if v.strip())
-    bad = [n for n in names if n not in SENSOR_SETS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(
-            f"--sensors {value!r}: unknown {bad or 'empty'}; choose from {', '.join(sorted(SENSOR_SETS))}"
-        )
+    try:
+        if not names:
+            raise AnalysisError(f"no sensor named; choose from {sorted(SENSOR_SETS)}")
+        _expand_sensors(names)
+    except AnalysisError as e:
+        raise argparse.ArgumentTypeError(f"--sensors {value!r}: {e}") from None
     return names
 
 

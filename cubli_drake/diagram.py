@@ -158,6 +158,32 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
     raise ValueError(f"controller.type: {c.type!r}")
 
 
+def add_state_sources(b: DiagramBuilder, cube: CubePlant, s: Scenario):
+    """The ports ``STATE_PORTS`` a controller reads, as the scenario's ``estimator`` says:
+    the plant's true state (``TrueState``), or the estimator's attitude and rate with the
+    wheel encoders' angles and speeds.  Returns (sources by port name, estimator or None,
+    TrueState or None)."""
+    if s.estimator == "true_state":
+        truth = b.AddSystem(TrueState(cube))
+        truth.set_name("true_state")
+        b.Connect(cube.plant.get_state_output_port(), truth.get_input_port())
+        return {p: truth.GetOutputPort(p) for p in STATE_PORTS}, None, truth
+    imu = None if s.sensors.noise else ImuConfig.ideal()
+    estimator = add_estimators(b, cube, [s.estimator], imu_config=imu,
+                               bias_window=s.sensors.bias_window).estimators[s.estimator]
+    enc = add_wheel_encoders(b, cube)
+    sources = {"quaternion": estimator.GetOutputPort("quaternion"),
+               "angular_velocity": estimator.GetOutputPort("angular_velocity"),
+               "wheel_angle": enc.angle, "wheel_speed": enc.speed}
+    return sources, estimator, None
+
+
+def coarse_wheel_speed(spec) -> bool:
+    """Hall sensors alone (differenced, < 512 counts/rev): speed steps of 2 pi / (counts T),
+    which need paper 003's wheel-speed observer."""
+    return spec.encoder.velocity == "difference" and spec.encoder.counts_per_rev < 512
+
+
 def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = True) -> ScenarioDiagram:
     """The scenario's whole diagram.
 
@@ -178,36 +204,21 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = Tr
         b.AddSystem(controller)
     ports: Dict[str, object] = {"plant_state": plant.get_state_output_port()}
 
-    truth = None
-    estimator = None
+    truth = estimator = None
     sources: Dict[str, object] = {}
-    if s.estimator == "true_state" and controller is not None and not cpp:
-        # Only when a Python system reads it: an idle Python system still costs ~1 us
-        # per plant step (benchmarks/overhead_breakdown.py).
-        truth = b.AddSystem(TrueState(cube))
-        truth.set_name("true_state")
-        b.Connect(plant.get_state_output_port(), truth.get_input_port())
-        sources = {p: truth.GetOutputPort(p) for p in STATE_PORTS}
-    elif s.estimator != "true_state":
-        imu = None if s.sensors.noise else ImuConfig.ideal()
-        handles = add_estimators(b, cube, [s.estimator], imu_config=imu,
-                                 bias_window=s.sensors.bias_window)
-        estimator = handles.estimators[s.estimator]
-        sources["quaternion"] = estimator.GetOutputPort("quaternion")
-        sources["angular_velocity"] = estimator.GetOutputPort("angular_velocity")
+    # TrueState only when a Python system reads it: an idle Python system still costs
+    # ~1 us per plant step (benchmarks/overhead_breakdown.py).
+    if s.estimator != "true_state" or (controller is not None and not cpp):
+        sources, estimator, truth = add_state_sources(b, cube, s)
+    if estimator is not None:
         ports["estimated_quaternion"] = estimator.GetOutputPort("quaternion")
-        enc = add_wheel_encoders(b, cube)
-        sources["wheel_angle"] = enc.angle
-        sources["wheel_speed"] = enc.speed
-        coarse = spec.encoder.velocity == "difference" and spec.encoder.counts_per_rev < 512
-        if coarse and controller is not None:
-            # Hall sensors alone give speed steps of 2 pi / (48 T): paper 003's observer.
+        if coarse_wheel_speed(spec) and controller is not None:
             f = spec.wheel_friction
             axial = float(np.min(_wheel_axial(spec)))
             obs = b.AddSystem(WheelSpeedObserver(spec.num_wheels, axial, controller.period,
                                                  viscous=f.viscous))
             obs.set_name("wheel_speed_observer")
-            b.Connect(enc.angle, obs.GetInputPort("angle"))
+            b.Connect(sources["wheel_angle"], obs.GetInputPort("angle"))
             b.Connect(controller.GetOutputPort("torque"), obs.GetInputPort("torque"))
             sources["wheel_angle"] = obs.GetOutputPort("angle")
             sources["wheel_speed"] = obs.GetOutputPort("speed")

@@ -714,12 +714,9 @@ def _build(scenario, excitation, wheel: int, log_period: float):
 
     from .control.lqr import LqrController, design_lqr
     from .control.motor import make_motor
-    from .diagram import STATE_PORTS, HoldPose
-    from .estimator_wiring import add_estimators
+    from .diagram import STATE_PORTS, HoldPose, add_state_sources, coarse_wheel_speed
     from .plant import add_cube_plant
     from .robots import load_robot
-    from .sensors import ImuConfig, add_wheel_encoders
-    from .true_state import TrueState
 
     s = scenario
     spec = load_robot(s.robot)
@@ -732,21 +729,10 @@ def _build(scenario, excitation, wheel: int, log_period: float):
     ctrl = b.AddSystem(LqrController(design, c.period, c.torque_limit or None,
                                      math.radians(c.fall_limit_deg), start=c.start))
     ctrl.set_name("controller_lqr")
-    truth = b.AddSystem(TrueState(cube))
-    truth.set_name("true_state")
-    b.Connect(plant.get_state_output_port(), truth.get_input_port())
-    sources = {p: truth.GetOutputPort(p) for p in STATE_PORTS}
-    if s.estimator != "true_state":
-        imu = None if s.sensors.noise else ImuConfig.ideal()
-        est = add_estimators(b, cube, [s.estimator], imu_config=imu,
-                             bias_window=s.sensors.bias_window).estimators[s.estimator]
-        enc = add_wheel_encoders(b, cube)
-        sources.update(quaternion=est.GetOutputPort("quaternion"),
-                       angular_velocity=est.GetOutputPort("angular_velocity"),
-                       wheel_angle=enc.angle, wheel_speed=enc.speed)
-        if spec.encoder.velocity == "difference" and spec.encoder.counts_per_rev < 512:
-            raise SysidError(f"robot {spec.name!r}: Hall-only wheel speeds need the wheel speed "
-                             "observer; sysid supports the driver's speed (encoder.velocity: driver)")
+    if s.estimator != "true_state" and coarse_wheel_speed(spec):
+        raise SysidError(f"robot {spec.name!r}: Hall-only wheel speeds need the wheel speed "
+                         "observer; sysid supports the driver's speed (encoder.velocity: driver)")
+    sources, _, _ = add_state_sources(b, cube, s)
     for p in STATE_PORTS:
         b.Connect(sources[p], ctrl.GetInputPort(p))
     src = b.AddSystem(excitation)
@@ -867,10 +853,9 @@ def simulate_realization(scenario, multisine: Multisine, periods: int, seed: int
 
 
 def _hinge_angle(q: np.ndarray, R_BM: np.ndarray) -> float:
-    from .control.base import up_in_body
+    from .control.base import hinge_angle_and_rate, unit_quaternion
 
-    up_M = R_BM.T @ up_in_body(q / np.linalg.norm(q))
-    return math.atan2(up_M[1], up_M[2])
+    return hinge_angle_and_rate(unit_quaternion(q), np.zeros(3), R_BM)[0]
 
 
 def _realization_job(args):

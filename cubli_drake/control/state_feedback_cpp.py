@@ -19,6 +19,7 @@ trajectory (``tests/test_control.py``), and benchmarks/ measure the difference.
 
 from typing import Optional, Tuple
 
+from ..analysis import _state_names
 from .lqr import LqrController
 
 BIG = 1e30  # stands in for an infinite torque limit inside symbolic expressions
@@ -33,7 +34,7 @@ def cpp_state_feedback_blocker(controller, cube, estimator: str, jump_enabled: b
         # A discrete SymbolicVectorSystem cannot sit in a diagram with continuous state
         # (Drake asks every subsystem for time derivatives, and it aborts).
         return "a continuous plant (time_step 0)"
-    if _state_names(cube.plant) != list(d.state_names):
+    if _state_names(cube) != list(d.state_names):
         return f"the plant's state is not the design's (pivot {cube.config.pivot!r})"
     if estimator != "true_state":
         return f"estimator {estimator!r} (the C++ path reads the plant state itself)"
@@ -99,10 +100,4 @@ def add_cpp_state_feedback(builder, cube, controller: LqrController) -> Tuple[ob
     builder.Connect(split.get_output_port(0), hold.get_input_port())
     return hold.get_output_port(), split.get_output_port(1)
 
-
-def _state_names(plant) -> list:
-    try:
-        return list(plant.GetStateNames(False))
-    except TypeError:  # older signature
-        return list(plant.GetStateNames())
 
