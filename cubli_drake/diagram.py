@@ -6,7 +6,7 @@ plant's true state on the same ports as an estimator's when ``estimator: true``.
 
 import math
 from dataclasses import dataclass, field
-from typing import Dict, Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
@@ -19,6 +19,7 @@ from .control.euler_pd import EulerPd
 from .control.feedback_linearization import FeedbackLinearization, SinusoidalYaw
 from .control.pid import ParallelPid
 from .control.state_feedback_cpp import add_cpp_state_feedback, cpp_state_feedback_blocker
+from .compiled.block import CompiledBlock
 from .estimation import WheelSpeedObserver
 from .events import BrakeActuator, JumpSupervisor, add_brake
 from .estimator_wiring import add_estimators
@@ -128,6 +129,15 @@ class ScenarioDiagram:
     supervisor: Optional[JumpSupervisor] = None
     loggers: Dict[str, object] = field(default_factory=dict)  # VectorLogSinks by name
     controller_in_diagram: bool = True  # False: its C++ equivalent runs instead
+    # The compiled twins in the diagram (cubli_drake.compiled); ``initialize`` sets the
+    # state of those that sample at t = 0 (``simulate.set_initial_state`` calls it).
+    compiled_blocks: List[CompiledBlock] = field(default_factory=list)
+
+    def initialize(self, root_context) -> None:
+        """After the plant's initial state is set: what the Python blocks'
+        initialization events do (the IMU's and the encoder's first samples)."""
+        for block in self.compiled_blocks:
+            block.initialize(root_context)
 
 
 def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
@@ -158,24 +168,28 @@ def _controller(s: Scenario, cube: CubePlant) -> Optional[DiscreteController]:
     raise ValueError(f"controller.type: {c.type!r}")
 
 
-def add_state_sources(b: DiagramBuilder, cube: CubePlant, s: Scenario):
+def add_state_sources(b: DiagramBuilder, cube: CubePlant, s: Scenario, compiled: bool = False):
     """The ports ``STATE_PORTS`` a controller reads, as the scenario's ``estimator`` says:
     the plant's true state (``TrueState``), or the estimator's attitude and rate with the
     wheel encoders' angles and speeds.  Returns (sources by port name, estimator or None,
-    TrueState or None)."""
+    TrueState or None, the compiled blocks added).  ``compiled``: the IMU error models,
+    the estimator and the encoders as their C++ twins (``cubli_drake.compiled``)."""
     if s.estimator == "true_state":
         truth = b.AddSystem(TrueState(cube))
         truth.set_name("true_state")
         b.Connect(cube.plant.get_state_output_port(), truth.get_input_port())
-        return {p: truth.GetOutputPort(p) for p in STATE_PORTS}, None, truth
+        return {p: truth.GetOutputPort(p) for p in STATE_PORTS}, None, truth, []
     imu = None if s.sensors.noise else ImuConfig.ideal()
-    estimator = add_estimators(b, cube, [s.estimator], imu_config=imu,
-                               bias_window=s.sensors.bias_window).estimators[s.estimator]
-    enc = add_wheel_encoders(b, cube)
+    handles = add_estimators(b, cube, [s.estimator], imu_config=imu,
+                             bias_window=s.sensors.bias_window, compiled=compiled)
+    estimator = handles.estimators[s.estimator]
+    enc = add_wheel_encoders(b, cube, compiled=compiled)
+    blocks = [x for x in dict.fromkeys([h.error_model for h in handles.imus] + [estimator, enc.system])
+              if isinstance(x, CompiledBlock)]
     sources = {"quaternion": estimator.GetOutputPort("quaternion"),
                "angular_velocity": estimator.GetOutputPort("angular_velocity"),
                "wheel_angle": enc.angle, "wheel_speed": enc.speed}
-    return sources, estimator, None
+    return sources, estimator, None, blocks
 
 
 def coarse_wheel_speed(spec) -> bool:
@@ -184,32 +198,47 @@ def coarse_wheel_speed(spec) -> bool:
     return spec.encoder.velocity == "difference" and spec.encoder.counts_per_rev < 512
 
 
-def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = True) -> ScenarioDiagram:
+def build_scenario_diagram(s: Scenario, meshcat=None, cpp_blocks: bool = True) -> ScenarioDiagram:
     """The scenario's whole diagram.
 
-    ``cpp_controllers``: a true-state edge LQR runs as Drake C++ systems
-    (``control.state_feedback_cpp``), the same law without Python at each tick; False
-    keeps the Python ``LqrController`` (``ScenarioDiagram.controller`` is that object
-    either way, in the diagram only in the Python case: ``controller_in_diagram``).
+    ``cpp_blocks``: every block with a C++ equivalent runs as one, the same law without
+    Python at each tick: a true-state edge LQR (``control.state_feedback_cpp``), and the
+    compiled twins (``cubli_drake.compiled``) of the IMU error models, the AHRS and
+    multi-accelerometer estimators, the encoders, the parallel PID, the jump supervisor
+    and the brake.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
+    the Python controller either way, in the diagram only in the Python case
+    (``controller_in_diagram``).
     """
+    from .compiled.control import add_compiled_pid
+
     spec = load_robot(s.robot)
     b = DiagramBuilder()
     cube = add_cube_plant(b, spec, s.plant)
     plant = cube.plant
+    # Drake's SymbolicVectorSystem aborts the process in a diagram with continuous
+    # state (it is asked for time derivatives it has not): a continuous plant keeps
+    # every Python block.
+    cpp_blocks = cpp_blocks and plant.time_step() > 0
     controller = _controller(s, cube)
-    cpp = (cpp_controllers and controller is not None
+    cpp = (cpp_blocks and controller is not None
            and cpp_state_feedback_blocker(controller, cube, s.estimator, s.jump.enabled) is None)
+    ctrl = None  # the controller's system in the diagram: Python, or its compiled twin
     if controller is not None and not cpp:
         controller.set_name(f"controller_{s.controller.type}")
-        b.AddSystem(controller)
+        if cpp_blocks and isinstance(controller, ParallelPid):
+            ctrl = add_compiled_pid(b, controller)
+        else:
+            ctrl = b.AddSystem(controller)
     ports: Dict[str, object] = {"plant_state": plant.get_state_output_port()}
 
     truth = estimator = None
     sources: Dict[str, object] = {}
+    compiled = [ctrl] if isinstance(ctrl, CompiledBlock) else []
     # TrueState only when a Python system reads it: an idle Python system still costs
     # ~1 us per plant step (benchmarks/overhead_breakdown.py).
     if s.estimator != "true_state" or (controller is not None and not cpp):
-        sources, estimator, truth = add_state_sources(b, cube, s)
+        sources, estimator, truth, blocks = add_state_sources(b, cube, s, compiled=cpp_blocks)
+        compiled += blocks
     if estimator is not None:
         ports["estimated_quaternion"] = estimator.GetOutputPort("quaternion")
         if coarse_wheel_speed(spec) and controller is not None:
@@ -219,7 +248,7 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = Tr
                                                  viscous=f.viscous))
             obs.set_name("wheel_speed_observer")
             b.Connect(sources["wheel_angle"], obs.GetInputPort("angle"))
-            b.Connect(controller.GetOutputPort("torque"), obs.GetInputPort("torque"))
+            b.Connect(ctrl.GetOutputPort("torque"), obs.GetInputPort("torque"))
             sources["wheel_angle"] = obs.GetOutputPort("angle")
             sources["wheel_speed"] = obs.GetOutputPort("speed")
 
@@ -229,11 +258,12 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = Tr
         ports["command"] = command
     elif controller is not None:
         for p in STATE_PORTS:
-            b.Connect(sources[p], controller.GetInputPort(p))
-        command = controller.GetOutputPort("torque")
-        ports["fallen"] = controller.GetOutputPort("fallen")
+            b.Connect(sources[p], ctrl.GetInputPort(p))
+        command = ctrl.GetOutputPort("torque")
+        ports["fallen"] = ctrl.GetOutputPort("fallen")
         if s.jump.enabled:
-            supervisor, brake, command = _add_jump(b, s, cube, controller, sources, ports)
+            supervisor, brake, command = _add_jump(b, s, cube, ctrl, sources, ports, cpp_blocks)
+            compiled += [x for x in (supervisor, brake) if isinstance(x, CompiledBlock)]
         ports["command"] = command
     else:
         from pydrake.systems.primitives import ConstantVectorSource
@@ -292,11 +322,15 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_controllers: bool = Tr
     diagram.set_name(s.name or "scenario")
     return ScenarioDiagram(diagram, cube, s, controller, estimator, truth, brake=brake,
                            supervisor=supervisor, loggers=loggers,
-                           controller_in_diagram=controller is not None and not cpp)
+                           controller_in_diagram=controller is not None and not cpp and ctrl is controller,
+                           compiled_blocks=compiled)
 
 
-def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
-    """The jump supervisor between the balance controller and the motor, and the brake."""
+def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports, compiled: bool = False):
+    """The jump supervisor between the balance controller and the motor, and the brake
+    (``compiled``: their C++ twins)."""
+    from .compiled.events import add_compiled_brake, add_compiled_supervisor
+
     spec = cube.robot
     if not spec.brakes:
         raise ValueError(f"jump.enabled: robot {spec.name!r} has no brake in its spec (brakes)")
@@ -305,9 +339,9 @@ def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
     wheel = spec.wheel_joints.index(bs.wheel_joint)
     limit = s.controller.torque_limit or spec.motor.torque_limit or math.inf
     R_BM = edge_axle_frame(spec).rotation().matrix()
-    sup = b.AddSystem(JumpSupervisor(spec.num_wheels, wheel, R_BM,
-                                     s.jump.supervisor, s.controller.period, limit))
+    sup = JumpSupervisor(spec.num_wheels, wheel, R_BM, s.jump.supervisor, s.controller.period, limit)
     sup.set_name("jump_supervisor")
+    sup = add_compiled_supervisor(b, sup) if compiled else b.AddSystem(sup)
     for p in ("quaternion", "angular_velocity", "wheel_speed"):
         b.Connect(sources[p], sup.GetInputPort(p))
     b.Connect(sup.GetOutputPort("balance_enable"), controller.GetInputPort("enable"))
@@ -315,12 +349,13 @@ def _add_jump(b, s: Scenario, cube: CubePlant, controller, sources, ports):
     total.set_name("motor_command")
     b.Connect(controller.GetOutputPort("torque"), total.get_input_port(0))
     b.Connect(sup.GetOutputPort("spin_command"), total.get_input_port(1))
-    brake = b.AddSystem(BrakeActuator(
+    brake = BrakeActuator(
         cube, bs.wheel_joint, cfg, s.controller.period,
         servo_delay=cfg.servo_delay or bs.servo_delay,
         friction_torque=cfg.friction_torque or bs.friction_torque,
-        hold_time=cfg.hold_time or bs.hold_time))
+        hold_time=cfg.hold_time or bs.hold_time)
     brake.set_name("brake")
+    brake = add_compiled_brake(b, brake) if compiled else b.AddSystem(brake)
     b.Connect(sup.GetOutputPort("brake_command"), brake.GetInputPort("command"))
     ports["brake_force"] = add_brake(b, cube, brake)
     ports["mode"] = sup.GetOutputPort("mode")

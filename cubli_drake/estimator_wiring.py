@@ -37,8 +37,13 @@ def add_estimators(
     names: Sequence[str] = ESTIMATORS,
     imu_config: Optional[ImuConfig] = None,
     bias_window: float = 1.0,
+    compiled: bool = False,
 ) -> EstimatorHandles:
-    """Add the robot's IMUs and the named estimators; return their systems."""
+    """Add the robot's IMUs and the named estimators; return their systems.
+
+    ``compiled``: the IMU error models run as their C++ twins
+    (``cubli_drake.compiled.sensors``); the estimators stay Python (a compiled AHRS
+    measured slower than the Python one: docs/performance.md)."""
     for n in names:
         if n not in ESTIMATORS:
             raise ValueError(f"estimator: {n!r} is not one of {', '.join(ESTIMATORS)}")
@@ -46,7 +51,8 @@ def add_estimators(
     if not mounts:
         raise ValueError(f"robot {cube.robot.name!r} has no IMU in its spec (imus)")
     imus = add_imus(builder, cube, mounts,
-                    [imu_config if imu_config is not None else ImuConfig(rate=m.rate) for m in mounts])
+                    [imu_config if imu_config is not None else ImuConfig(rate=m.rate) for m in mounts],
+                    compiled=compiled)
     first = imus[0]
     period = 1.0 / first.rate
     out = EstimatorHandles(imus=imus)
@@ -73,7 +79,8 @@ def add_estimators(
                                                          bias_window=bias_window))
         multi.set_name("multi_accelerometer")
         model = imus[0].error_model
-        if all(h.error_model is model for h in imus) and model.num_imus == len(imus) > 1:
+        num_imus = getattr(model, "twin_of", model).num_imus
+        if all(h.error_model is model for h in imus) and num_imus == len(imus) > 1:
             builder.Connect(model.GetOutputPort("accel_stacked"), multi.GetInputPort("accels"))
             builder.Connect(model.GetOutputPort("gyro_stacked"), multi.GetInputPort("gyros"))
         else:  # IMUs at different rates: stack them with Multiplexers
@@ -85,3 +92,4 @@ def add_estimators(
                 builder.Connect(mux.get_output_port(), multi.GetInputPort(port))
         out.estimators["multi_accelerometer"] = multi
     return out
+

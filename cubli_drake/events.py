@@ -63,6 +63,7 @@ class BrakeActuator(LeafSystem):
         self._nq, self._nv = plant.num_positions(), plant.num_velocities()
         self._v = joint.velocity_start()
         self._kind = config.kind
+        self._period = period
         self._delay, self._T_b, self._hold = servo_delay, friction_torque, hold_time
         from .plant import mass_properties
 
@@ -82,6 +83,10 @@ class BrakeActuator(LeafSystem):
     @property
     def kind(self) -> str:
         return self._kind
+
+    @property
+    def period(self) -> float:
+        return self._period
 
     @property
     def slip_speed(self) -> float:
@@ -120,6 +125,8 @@ def add_brake(builder, cube, actuator: "BrakeActuator"):
     from pydrake.systems.primitives import MatrixGain, Multiplexer, SymbolicVectorSystem
 
     plant = cube.plant
+    engaged = actuator.GetOutputPort("engaged")
+    actuator = getattr(actuator, "twin_of", actuator)  # a compiled twin: its configuration
     nq, nv = plant.num_positions(), plant.num_velocities()
     pick = np.zeros((1, nq + nv))
     pick[0, nq + actuator.wheel_velocity_index] = 1.0
@@ -128,7 +135,7 @@ def add_brake(builder, cube, actuator: "BrakeActuator"):
     builder.Connect(plant.get_state_output_port(), speed.get_input_port())
     mux = builder.AddSystem(Multiplexer([1, 1]))
     mux.set_name("brake_inputs")
-    builder.Connect(actuator.GetOutputPort("engaged"), mux.get_input_port(0))
+    builder.Connect(engaged, mux.get_input_port(0))
     builder.Connect(speed.get_output_port(), mux.get_input_port(1))
     on, w = Variable("engaged"), Variable("w")
     gain = actuator.friction_torque if actuator.kind == "modelled" else 0.0
@@ -177,7 +184,8 @@ class JumpSupervisor(LeafSystem):
         self.wheel_speed = self.DeclareVectorInputPort("wheel_speed", num_wheels)
         # [mode, mode entered at, attempts, target speed rad/s, spin sign, motor cmd]
         w0 = config.target_speed_rpm * 2 * math.pi / 60
-        self._x = self.DeclareDiscreteState([LYING, 0.0, 0.0, w0, 1.0, 0.0])
+        self._x0 = [float(LYING), 0.0, 0.0, w0, 1.0, 0.0]
+        self._x = self.DeclareDiscreteState(self._x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._T, 0.0, self._update)
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("spin_command", num_wheels, self._spin, prerequisites_of_calc=xd)
@@ -186,6 +194,34 @@ class JumpSupervisor(LeafSystem):
         self.DeclareVectorOutputPort("mode", 1, lambda c, o: o.SetFromVector([self._mode(c)]), prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("attempts", 1, lambda c, o: o.SetFromVector([self._s(c)[2]]), prerequisites_of_calc=xd)
         self.DeclareVectorOutputPort("target_speed", 1, lambda c, o: o.SetFromVector([self._s(c)[3]]), prerequisites_of_calc=xd)
+
+    @property
+    def config(self) -> JumpConfig:
+        return self._c
+
+    @property
+    def period(self) -> float:
+        return self._T
+
+    @property
+    def num_wheels(self) -> int:
+        return self._n
+
+    @property
+    def wheel(self) -> int:
+        return self._wheel
+
+    @property
+    def torque_limit(self) -> float:
+        return self._limit
+
+    @property
+    def R_BM(self) -> np.ndarray:
+        return self._R_BM
+
+    def initial_state(self):
+        """[mode, mode entered at, attempts, target speed rad/s, spin sign, motor cmd]."""
+        return list(self._x0)
 
     def _s(self, context):
         return context.get_discrete_state(self._x).value()

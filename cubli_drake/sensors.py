@@ -144,8 +144,8 @@ class ImuErrorModel(LeafSystem):
         self._gyro_in = [self.DeclareVectorInputPort(f"gyro_true{suffix(i)}", 3) for i in range(n)]
         self._noise_in = self.DeclareVectorInputPort("noise", 12 * n)
         # State, IMU by IMU: [measurement (accel 3, gyro 3), bias (accel 3, gyro 3)].
-        x0 = np.concatenate([np.concatenate([np.zeros(6), c.accel.bias, c.gyro.bias]) for c in configs])
-        self._state = self.DeclareDiscreteState(x0)
+        self._x0 = np.concatenate([np.concatenate([np.zeros(6), c.accel.bias, c.gyro.bias]) for c in configs])
+        self._state = self.DeclareDiscreteState(self._x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         # The first sample exists at t = 0, so nobody reads an all-zero accelerometer.
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
@@ -192,6 +192,15 @@ class ImuErrorModel(LeafSystem):
     def num_imus(self) -> int:
         return self._n
 
+    @property
+    def configs(self) -> List[ImuConfig]:
+        return list(self._configs)
+
+    def initial_state(self) -> np.ndarray:
+        """The discrete state before the first sample: IMU by IMU, 6 zero readings, then
+        the accel and gyro biases."""
+        return self._x0.copy()
+
     def _measure(self, context, bias, noise):
         true = np.concatenate([v for a, g in zip(self._accel_in, self._gyro_in)
                                for v in (a.Eval(context), g.Eval(context))])
@@ -228,7 +237,7 @@ class ImuHandles:
     accel: object  # OutputPort, sensor frame, m/s^2
     gyro: object  # OutputPort, sensor frame, rad/s
     bias: object  # OutputPort, the true biases (accel 3, gyro 3)
-    error_model: ImuErrorModel
+    error_model: "ImuErrorModel"  # or its compiled twin (``twin_of`` is the Python model)
     rate: float
 
 
@@ -251,12 +260,15 @@ def add_imus(
     cube: CubePlant,
     mounts: Sequence[ImuMount],
     configs: Optional[Sequence[Optional[ImuConfig]]] = None,
+    compiled: bool = False,
 ) -> List[ImuHandles]:
     """Add IMUs at ``mounts``; those sampled at the same rate share one error model.
 
     Each IMU keeps its own Drake Accelerometer, Gyroscope and RandomSource (so a seed
     gives the same noise however they are grouped); a Multiplexer feeds the noise to
-    the shared model.
+    the shared model.  ``compiled``: the error model runs as its C++ twin
+    (``cubli_drake.compiled.sensors``; ``ImuHandles.error_model`` is then that block,
+    with the Python model as its ``twin_of``).
     """
     configs = list(configs) if configs is not None else [None] * len(mounts)
     if len(configs) != len(mounts):
@@ -288,9 +300,15 @@ def add_imus(
     handles: List[Optional[ImuHandles]] = [None] * len(mounts)
     for rate in dict.fromkeys(c.rate for c in configs):
         group = [i for i, c in enumerate(configs) if c.rate == rate]
-        errors = builder.AddSystem(ImuErrorModel([configs[i] for i in group]))
+        errors = ImuErrorModel([configs[i] for i in group])
         errors.set_name(f"{mounts[group[0]].name}_errors" if len(group) == 1
                         else f"imu_errors_{int(rate) if float(rate).is_integer() else rate}hz")
+        if compiled:
+            from .compiled.sensors import add_compiled_imu_errors
+
+            errors = add_compiled_imu_errors(builder, errors)
+        else:
+            builder.AddSystem(errors)
         sfx = (lambda k: "") if len(group) == 1 else (lambda k: f"_{k}")
         if len(group) == 1:
             builder.Connect(ideal[group[0]][3].get_output_port(), errors.GetInputPort("noise"))
@@ -347,6 +365,23 @@ class WheelEncoder(LeafSystem):
         self.DeclareVectorOutputPort("angle", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).value()[:n]), prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("speed", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).value()[n:]), prerequisites_of_calc={self.xd_ticket()})
 
+    @property
+    def num_wheels(self) -> int:
+        return self._n
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    @property
+    def step(self) -> float:
+        """The angle quantum 2 pi / counts [rad]."""
+        return self._step
+
+    @property
+    def config(self) -> EncoderConfig:
+        return self._config
+
     def _quantize(self, angle):
         return np.floor(angle / self._step) * self._step
 
@@ -369,13 +404,15 @@ class WheelEncoder(LeafSystem):
 class EncoderHandles:
     angle: object
     speed: object
-    system: WheelEncoder
+    system: "WheelEncoder"  # or its compiled twin
 
 
 def add_wheel_encoders(
-    builder: DiagramBuilder, cube: CubePlant, config: Optional[EncoderConfig] = None
+    builder: DiagramBuilder, cube: CubePlant, config: Optional[EncoderConfig] = None,
+    compiled: bool = False,
 ) -> EncoderHandles:
-    """Encoders on every wheel of ``cube``, reading the plant's state through a selector."""
+    """Encoders on every wheel of ``cube``, reading the plant's state through a selector.
+    ``compiled``: the encoder runs as its C++ twin (``cubli_drake.compiled.sensors``)."""
     config = config or cube.robot.encoder
     plant = cube.plant
     n = len(cube.wheel_joints)
@@ -387,8 +424,14 @@ def add_wheel_encoders(
     selector = builder.AddSystem(MatrixGain(select))
     selector.set_name("wheel_state_selector")
     builder.Connect(plant.get_state_output_port(), selector.get_input_port())
-    encoder = builder.AddSystem(WheelEncoder(n, config))
+    encoder = WheelEncoder(n, config)
     encoder.set_name("wheel_encoders")
+    if compiled:
+        from .compiled.sensors import add_compiled_encoder
+
+        encoder = add_compiled_encoder(builder, encoder)
+    else:
+        builder.AddSystem(encoder)
     noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, n, 1.0 / config.rate))
     noise.set_name("wheel_encoder_noise")
     builder.Connect(selector.get_output_port(), encoder.GetInputPort("wheel_state"))

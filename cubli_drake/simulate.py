@@ -124,13 +124,15 @@ def set_initial_state(sd: ScenarioDiagram, context) -> None:
             plant.SetFreeBodySpatialVelocity(pc, cube.body, SpatialVelocity(w=w, v=np.cross(w, p - c_W)))
     for joint, speed in zip(cube.wheel_joints, s.initial.wheel_speed):
         joint.set_angular_rate(pc, float(speed))
+    if hasattr(sd, "initialize"):  # compiled blocks sampling at t = 0
+        sd.initialize(context)
 
 
 def simulate(s: Scenario, meshcat=None, progress: bool = False,
-             cpp_controllers: bool = True) -> SimulationResult:
+             cpp_blocks: bool = True) -> SimulationResult:
     """Build, initialize and run the scenario; ``progress`` prints to stderr.
-    ``cpp_controllers``: see ``build_scenario_diagram``."""
-    sd = build_scenario_diagram(s, meshcat, cpp_controllers)
+    ``cpp_blocks``: see ``build_scenario_diagram``."""
+    sd = build_scenario_diagram(s, meshcat, cpp_blocks)
     simulator = Simulator(sd.diagram)
     context = simulator.get_mutable_context()
     sd.diagram.SetRandomContext(context, RandomGenerator(s.sensors.seed))  # then the state
@@ -138,7 +140,7 @@ def simulate(s: Scenario, meshcat=None, progress: bool = False,
     if meshcat is not None:
         meshcat.StartRecording()
     start = time.perf_counter()
-    if sd.brake is not None and sd.brake.kind == "ideal":
+    if sd.brake is not None and getattr(sd.brake, "twin_of", sd.brake).kind == "ideal":
         _run_with_ideal_brake(sd, simulator, context, progress)
     else:
         steps = max(1, int(math.ceil(s.duration / 1.0)))
@@ -166,7 +168,6 @@ def _run_with_ideal_brake(sd: ScenarioDiagram, simulator, context, progress: boo
     s, cube = sd.scenario, sd.cube
     plant = cube.plant
     pc = plant.GetMyMutableContextFromRoot(context)
-    bc = sd.brake.GetMyContextFromRoot(context)
     joint = plant.GetJointByName(cube.robot.brakes[0].wheel_joint, cube.model)
     base = joint.GetDamping(pc)
     applied = base
@@ -174,7 +175,8 @@ def _run_with_ideal_brake(sd: ScenarioDiagram, simulator, context, progress: boo
     n = int(math.ceil(s.duration / T - 1e-9))
     for k in range(1, n + 1):
         simulator.AdvanceTo(min(s.duration, k * T))
-        d = base + sd.brake.GetOutputPort("damping").Eval(bc)[0]
+        port = sd.brake.GetOutputPort("damping")
+        d = base + port.Eval(port.get_system().GetMyContextFromRoot(context))[0]
         if d != applied:
             joint.SetDamping(pc, d)
             applied = d

@@ -732,7 +732,7 @@ def _build(scenario, excitation, wheel: int, log_period: float):
     if s.estimator != "true_state" and coarse_wheel_speed(spec):
         raise SysidError(f"robot {spec.name!r}: Hall-only wheel speeds need the wheel speed "
                          "observer; sysid supports the driver's speed (encoder.velocity: driver)")
-    sources, _, _ = add_state_sources(b, cube, s)
+    sources, _, _, _ = add_state_sources(b, cube, s)
     for p in STATE_PORTS:
         b.Connect(sources[p], ctrl.GetInputPort(p))
     src = b.AddSystem(excitation)

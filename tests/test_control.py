@@ -199,8 +199,8 @@ def test_cpp_state_feedback_equals_the_python_lqr(robot_file, tilt_deg, start):
     s.controller.start = start
     if tilt_deg is not None:
         s.initial.tilt_deg = tilt_deg
-    py = simulate(s, cpp_controllers=False)
-    cpp = simulate(s, cpp_controllers=True)
+    py = simulate(s, cpp_blocks=False)
+    cpp = simulate(s, cpp_blocks=True)
     assert py.states.shape == cpp.states.shape
     np.testing.assert_allclose(cpp.states, py.states, atol=1e-9)
     np.testing.assert_allclose(cpp.torque, py.torque, atol=1e-9)
@@ -265,6 +265,6 @@ def test_a_robot_without_a_torque_limit_gets_an_unlimited_controller():
     s = load_scenario("diagrams/cube1d_edge_lqr.yaml")
     s.duration, s.initial.tilt_deg, s.motor = 1.0, 30.0, False
     s.controller.torque_limit = 1e9  # effectively none
-    a, b = simulate(s, cpp_controllers=False), simulate(s, cpp_controllers=True)
+    a, b = simulate(s, cpp_blocks=False), simulate(s, cpp_blocks=True)
     np.testing.assert_allclose(b.states, a.states, atol=1e-9)
     assert not a.fallen

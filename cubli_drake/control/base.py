@@ -129,17 +129,22 @@ def up_in_body(q) -> np.ndarray:
     return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
 
 
-def hinge_angle_and_rate(q, omega_B, R_BM: np.ndarray):
+def hinge_angle_and_rate(q, omega_B, R_BM: np.ndarray, atan2=math.atan2):
     """Tilt about the edge axle (M frame: x along the edge, z toward the CoM at upright).
 
     Yaw-free: it uses only the up direction, so an estimator's arbitrary yaw does not
     matter.  theta = 0 upright; the rate is omega along the edge.  ``q`` unit.
+    Scalar-generic: with ``atan2=pydrake.symbolic.atan2`` it builds the same formula as
+    expressions (``cubli_drake.compiled``).
     """
-    up_B = up_in_body(q)
+    w, x, y, z = q
+    u0, u1, u2 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)  # up_B
+    R = R_BM.tolist() if hasattr(R_BM, "tolist") else R_BM
     # up_M = R_BM^T up_B: only its y and z; the rate is omega's component along M's x.
-    uy = float(R_BM[:, 1] @ up_B)
-    uz = float(R_BM[:, 2] @ up_B)
-    return math.atan2(uy, uz), float(R_BM[:, 0] @ omega_B)
+    uy = R[0][1] * u0 + R[1][1] * u1 + R[2][1] * u2
+    uz = R[0][2] * u0 + R[1][2] * u1 + R[2][2] * u2
+    rate = R[0][0] * omega_B[0] + R[1][0] * omega_B[1] + R[2][0] * omega_B[2]
+    return atan2(uy, uz), rate
 
 
 def unit_quaternion(q) -> np.ndarray:

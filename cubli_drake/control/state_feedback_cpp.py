@@ -20,9 +20,8 @@ trajectory (``tests/test_control.py``), and benchmarks/ measure the difference.
 from typing import Optional, Tuple
 
 from ..analysis import _state_names
+from ..compiled.block import BIG  # an infinite torque limit inside symbolic expressions
 from .lqr import LqrController
-
-BIG = 1e30  # stands in for an infinite torque limit inside symbolic expressions
 
 
 def cpp_state_feedback_blocker(controller, cube, estimator: str, jump_enabled: bool) -> Optional[str]:

@@ -1,0 +1,209 @@
+"""The compiled (C++) twins of the Python blocks against their originals, and the block
+builder against hand-computed recurrences."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from cubli_drake.compiled.block import BlockBuilder, CompiledBlock
+from cubli_drake.compiled.sensors import round_half_even
+from cubli_drake.plant import PlantConfig, add_cube_plant, set_equilibrium
+from cubli_drake.robots import load_robot
+from cubli_drake.scenario import load_scenario
+from cubli_drake.sensors import add_imus, add_wheel_encoders
+from cubli_drake.simulate import simulate
+
+
+def test_round_half_even_is_numpys_round():
+    from pydrake.symbolic import Variable
+
+    y = Variable("y")
+    e = round_half_even(y)
+    values = [-2.5, -1.5, -0.5, 0.5, 1.5, 2.5, 3.5, -3.5, 0.49, -0.51, 7.0, -7.0]
+    values += list(np.random.default_rng(0).normal(scale=50.0, size=200))
+    for v in values:
+        assert e.Evaluate({y: v}) == np.round(v), v
+
+
+def _run_block(blk: BlockBuilder, inputs, duration, period):
+    b = DiagramBuilder()
+    block = blk.build(b)
+    for name, value in inputs.items():
+        src = b.AddSystem(ConstantVectorSource(np.atleast_1d(value)))
+        b.Connect(src.get_output_port(), block.GetInputPort(name))
+    logs = {name: LogVectorOutput(port, b, period) for name, port in block._outputs.items()}
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    block.initialize(ctx)
+    sim.AdvanceTo(duration)
+    return block, {k: v.FindLog(ctx).data() for k, v in logs.items()}, ctx
+
+
+def test_block_builder_against_a_hand_written_recurrence():
+    """A counter with a non-zero initial state, a let, an affine output, a flag output
+    (held as an extra state), a feedthrough output and time: the logged outputs equal
+    the same recurrence written in plain Python."""
+    from pydrake.symbolic import if_then_else
+
+    T = 0.01
+    blk = BlockBuilder("toy", T)
+    (u,) = blk.input("u", 1)
+    (x,) = blk.state("x", [3.0])
+    (k,) = blk.state("k", [0.0])
+    (two_u,) = blk.let("double", [2.0 * u])
+    blk.next_state("x", [0.5 * x + two_u + blk.t])
+    blk.next_state("k", [k + 1.0])
+    blk.output("affine", [2.0 * x - 1.0, 1.0 * k])
+    blk.output("flag", [if_then_else(x > 4.0, 1.0, 0.0)])
+    blk.output("feedthrough", [x + u])
+    block, logs, ctx = _run_block(blk, {"u": 0.25}, 0.1, T)
+
+    # Samples at 0, T, 2T, ...: the log at t_k is taken before the tick at t_k updates.
+    xs, ks, t = [3.0], [0.0], 0.0
+    for _ in range(logs["affine"].shape[1] - 1):
+        xs.append(0.5 * xs[-1] + 0.5 + t)
+        ks.append(ks[-1] + 1.0)
+        t += T
+    xs, ks = np.array(xs), np.array(ks)
+    np.testing.assert_allclose(logs["affine"][0], 2 * xs - 1, atol=1e-12)
+    np.testing.assert_allclose(logs["affine"][1], ks, atol=1e-12)
+    np.testing.assert_array_equal(logs["flag"][0], (xs > 4.0).astype(float))
+    np.testing.assert_allclose(logs["feedthrough"][0], xs + 0.25, atol=1e-12)
+    assert block.state_value(ctx)[1] == ks[-1]  # the state the last log saw
+
+
+def test_block_builder_initial_state_and_errors():
+    T = 0.005
+    blk = BlockBuilder("first_sample", T)
+    (u,) = blk.input("u", 1)
+    (x,) = blk.state("x", [-1.0])
+    blk.next_state("x", [x + u])
+    blk.initial("x", [10.0 * u])
+    blk.output("x", [1.0 * x])
+    _, logs, _ = _run_block(blk, {"u": 0.5}, 0.02, T)
+    assert logs["x"][0, 0] == 5.0  # the initial expression, not x0 = -1
+    np.testing.assert_allclose(logs["x"][0, 1:4], [5.5, 6.0, 6.5])
+
+    bad = BlockBuilder("incomplete", T)
+    bad.input("u", 1)
+    bad.state("x", [0.0, 0.0])
+    bad.next_state("x", [0.0])
+    with pytest.raises(ValueError, match="state 'x' needs 2 next-state expressions, got 1"):
+        bad.build(DiagramBuilder())
+    ok = BlockBuilder("ports", T)
+    (u,) = ok.input("u", 1)
+    (x,) = ok.state("x", [0.0])
+    ok.next_state("x", [x + u])
+    ok.output("x", [1.0 * x])
+    block = ok.build(DiagramBuilder())
+    with pytest.raises(ValueError, match="no output port 'y'"):
+        block.GetOutputPort("y")
+    with pytest.raises(ValueError, match="no input port 'v'"):
+        block.GetInputPort("v")
+
+
+def test_a_continuous_plant_refuses_compiled_blocks_and_falls_back():
+    """Drake's SymbolicVectorSystem aborts the process in a continuous diagram: the
+    builder refuses it, and a continuous scenario runs its Python blocks."""
+    b = DiagramBuilder()
+    cube = add_cube_plant(b, "cube1d", PlantConfig(pivot="hinge", time_step=0.0))
+    with pytest.raises(ValueError, match="need a discrete plant"):
+        add_imus(b, cube, cube.robot.imus, compiled=True)
+    s = load_scenario("diagrams/cubli_eth_edge_sysid.yaml")  # continuous, with IMUs
+    s.duration = 0.2
+    from cubli_drake.diagram import build_scenario_diagram
+
+    assert build_scenario_diagram(s).compiled_blocks == []
+    assert not simulate(s).fallen
+
+
+def _sensor_logs(compiled: bool, robot: str, pivot: str, eq: str, duration: float):
+    spec = load_robot(robot)
+    b = DiagramBuilder()
+    cube = add_cube_plant(b, spec, PlantConfig(pivot=pivot, time_step=1e-3))
+    imus = add_imus(b, cube, spec.imus, compiled=compiled)
+    enc = add_wheel_encoders(b, cube, compiled=compiled)
+    ports = {f"{h.name}_{k}": getattr(h, k) for h in imus for k in ("accel", "gyro", "bias")}
+    ports.update(angle=enc.angle, speed=enc.speed)
+    logs = {k: LogVectorOutput(p, b, 0.005) for k, p in ports.items()}
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    d.SetRandomContext(ctx, RandomGenerator(3))
+    pc = cube.plant.GetMyMutableContextFromRoot(ctx)
+    set_equilibrium(cube, pc, eq)
+    v = cube.plant.GetVelocities(pc)
+    v[:] = np.linspace(0.2, 3.0, len(v))  # tumbling, wheels spinning
+    cube.plant.SetVelocities(pc, v)
+    for x in dict.fromkeys([h.error_model for h in imus] + [enc.system]):
+        if isinstance(x, CompiledBlock):
+            x.initialize(ctx)
+    sim.AdvanceTo(duration)
+    return {k: v.FindLog(ctx).data() for k, v in logs.items()}
+
+
+@pytest.mark.parametrize("robot, pivot, eq", [
+    ("cubli_eth", "ball", "corner"),  # six IMUs in one model; driver speed with noise
+    ("cubli_usp", "ball", "corner"),  # Hall sensors differenced
+    ("cube1d", "hinge", "upright"),  # 2048 counts differenced
+])
+def test_compiled_imu_and_encoder_equal_the_python_models(robot, pivot, eq):
+    """Noise, bias random walk, saturation, quantization (ties to even) and the first
+    sample at t = 0: the twins give the Python models' readings, bit for bit here."""
+    py = _sensor_logs(False, robot, pivot, eq, 1.0)
+    cpp = _sensor_logs(True, robot, pivot, eq, 1.0)
+    for k in py:
+        assert py[k].shape == cpp[k].shape
+        np.testing.assert_allclose(cpp[k], py[k], rtol=0, atol=1e-12, err_msg=k)
+    first = [k for k in py if k.endswith("_accel")][0]
+    assert np.linalg.norm(py[first][:, 0]) > 9.0  # t = 0 already has a sample
+
+
+def test_compiled_pid_equals_the_python_pid():
+    """cube1d balancing through the AHRS, ideal IMU: the PID twin's trajectory is the
+    Python PID's to rounding (the expression evaluates in another order).
+
+    Released 2 deg off: from rest exactly upright the command is +-1e-16 (rounding), and
+    the encoder's floor() turns -1e-20 rad into one count (0.6 rad/s of speed), so the
+    two runs would part on the sign of a rounding error."""
+    s = load_scenario("diagrams/cube1d_balance_pid.yaml")
+    s.duration = 3.0
+    s.sensors.noise = False
+    s.initial.tilt_deg = 2.0
+    py, cpp = simulate(copy.deepcopy(s), cpp_blocks=False), simulate(copy.deepcopy(s), cpp_blocks=True)
+    np.testing.assert_allclose(cpp.states, py.states, atol=1e-8)
+    np.testing.assert_allclose(cpp.torque, py.torque, atol=1e-8)
+    assert py.fallen == cpp.fallen is False
+
+
+def test_compiled_jump_chain_makes_the_same_jump():
+    """cube1d jump-up with noise: supervisor, brake, PID, IMU and encoder compiled.  The
+    same modes at the same ticks, and the same trajectory until a quantization level
+    flips on rounding (observed after 8.3 s; compared to 7.5 s)."""
+    s = load_scenario("diagrams/cube1d_jump_balance.yaml")
+    s.duration = 7.5
+    py, cpp = simulate(copy.deepcopy(s), cpp_blocks=False), simulate(copy.deepcopy(s), cpp_blocks=True)
+    a, b = py.summary(), cpp.summary()
+    assert a["modes"] == b["modes"] and a["jumped"] and b["jumped"]
+    np.testing.assert_allclose(cpp.states, py.states, atol=1e-6)
+    for key in ("mode", "attempts", "brake_engaged", "fallen"):
+        np.testing.assert_array_equal(cpp.logs[key], py.logs[key])
+    assert math.isclose(a["capture_time_s"], 6.115, abs_tol=1e-9)
+
+
+def test_compiled_blocks_are_in_the_scenario_diagram():
+    from cubli_drake.diagram import build_scenario_diagram
+
+    sd = build_scenario_diagram(load_scenario("diagrams/cube1d_jump_balance.yaml"))
+    names = sorted(type(b.twin_of).__name__ for b in sd.compiled_blocks)
+    assert names == ["BrakeActuator", "ImuErrorModel", "JumpSupervisor", "ParallelPid", "WheelEncoder"]
+    assert not sd.controller_in_diagram
+    python = build_scenario_diagram(load_scenario("diagrams/cube1d_jump_balance.yaml"), cpp_blocks=False)
+    assert python.compiled_blocks == [] and python.controller_in_diagram
