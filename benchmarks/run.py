@@ -7,7 +7,7 @@
 
 Each part runs in its own interpreter (``sys.executable``), so that one part's caches and
 imports do not flatter the next: scenario_speed, analysis_speed, sweep_speed,
-overhead_breakdown, then profile_scenario on the slowest scenario per plant step (and
+overhead_breakdown, compiled_blocks, then profile_scenario on the slowest scenario per plant step (and
 on the scenario with the highest trajectory overhead ratio, if another).  The targets
 are printed as met / missed, never asserted.
 """
@@ -23,10 +23,10 @@ from typing import Dict, List, Optional
 
 import _common as C
 
-PARTS = ("scenarios", "analysis", "sweep", "breakdown", "profile")
+PARTS = ("scenarios", "analysis", "sweep", "breakdown", "blocks", "profile")
 SCRIPTS = {"scenarios": "scenario_speed.py", "analysis": "analysis_speed.py",
            "sweep": "sweep_speed.py", "breakdown": "overhead_breakdown.py",
-           "profile": "profile_scenario.py"}
+           "blocks": "compiled_blocks.py", "profile": "profile_scenario.py"}
 
 # Issue #8.
 TARGET_OVERHEAD = 1.3
@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     parts: Dict[str, object] = {}
     if "scenarios" in want:
         parts["scenarios"] = run_part("scenarios", q + (["--repeats", str(a.repeats)] if a.repeats else []))
-    for name in ("analysis", "sweep", "breakdown"):
+    for name in ("analysis", "sweep", "breakdown", "blocks"):
         if name in want:
             parts[name] = run_part(name, q)
     if "profile" in want:

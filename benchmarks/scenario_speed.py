@@ -4,7 +4,8 @@ For every diagrams/*.yaml (and the benchmark-only variants in ``_common.SYNTHESI
 
 - ``full``: ``cubli_drake.simulate.simulate(scenario)``, the run a user gets; its
   ``wall_time_s`` covers only the simulator's ``AdvanceTo`` (diagram build, context set-up
-  and scoring are reported apart, as ``build_and_score_s``).
+  and scoring are reported apart, as ``build_and_score_s``).  ``full_python_blocks``:
+  the same with ``cpp_blocks=False`` (every block a Python LeafSystem).
 - ``bare``: ``build_cube_diagram(robot, scenario.plant)`` (same robot, pivot, time step
   and contact), actuation input fixed to zero, the scenario's initial state through
   ``set_initial_state``; the same duration.  With the motors off the robot falls: a hinge
@@ -49,11 +50,11 @@ def _chunks(duration: float):
     return [min(duration, k * duration / n) for k in range(1, n + 1)]
 
 
-def run_full(s) -> Dict[str, object]:
+def run_full(s, cpp_blocks: bool = True) -> Dict[str, object]:
     from cubli_drake.simulate import simulate
 
     t0, c0 = time.perf_counter(), time.process_time()
-    result = simulate(copy.deepcopy(s))
+    result = simulate(copy.deepcopy(s), cpp_blocks=cpp_blocks)
     total = time.perf_counter() - t0
     cpu = time.process_time() - c0
     summary = {}
@@ -142,12 +143,13 @@ def measure(s, repeats: int, quick: bool) -> Dict[str, object]:
     if quick:
         s.duration = min(s.duration, QUICK_DURATION)
     steps = _plant_steps(s)
-    full, bare, traj, build, cpu = [], [], [], [], []
+    full, bare, traj, build, cpu, python = [], [], [], [], [], []
     last = None
     init_how = None
     for _ in range(repeats):
         f = run_full(s)
         full.append(f["wall_s"])
+        python.append(run_full(s, cpp_blocks=False)["wall_s"])
         build.append(f["build_and_score_s"])
         cpu.append(f["cpu_fraction"])
         last = f
@@ -186,6 +188,9 @@ def measure(s, repeats: int, quick: bool) -> Dict[str, object]:
         "full_us_per_sim_ms": full_wall["median"] / ms * 1e6,
         "bare_us_per_sim_ms": bare_wall["median"] / ms * 1e6,
         "full_us_per_step": full_us,
+        # The same diagram with every block in Python (cpp_blocks=False): what the
+        # compiled twins and the C++ LQR path buy.
+        "full_python_blocks_us_per_step": C.spread(per_step(python)),
         "bare_us_per_step": bare_us,
         "bare_on_trajectory_us_per_step": traj_us,
         "overhead_ratio": C.ratio(full_wall["median"], bare_wall["median"]),
@@ -235,7 +240,7 @@ def print_table(result: dict, file=None) -> None:
     rows = []
     for name, r in result["scenarios"].items():
         if "error" in r:
-            rows.append([name, "ERROR"] + [""] * 11 + [r["error"][:70]])
+            rows.append([name, "ERROR"] + [""] * 12 + [r["error"][:70]])
             continue
         cont = r["time_step_s"] <= 0
         rows.append([
@@ -245,6 +250,7 @@ def print_table(result: dict, file=None) -> None:
             C.fmt(r["bare_us_per_sim_ms"] if cont else r["bare_us_per_step"]["median"]),
             C.fmt(r["bare_on_trajectory_us_per_step"]["median"]),
             C.fmt(r["full_us_per_sim_ms"] if cont else r["full_us_per_step"]["median"]),
+            C.fmt(r["full_python_blocks_us_per_step"]["median"]) if not cont else "",
             C.fmt(r["full_wall_s"]["spread_pct"], 0),
             C.fmt(r["overhead_ratio"], 2),
             C.fmt(r["overhead_ratio_trajectory"], 2),
@@ -259,7 +265,7 @@ def print_table(result: dict, file=None) -> None:
           f"python {m['python']}, drake {m['drake']}, {m['cpu_model']}, {m['usable_cores']} cores)",
           file=file)
     C.table(["scenario", "robot/pivot", "T s", "bare us/step", "bare-traj us/step",
-             "full us/step", "spread %", "overhead", "overhead(traj)", "realtime x",
+             "full us/step", "all-Python us/step", "spread %", "overhead", "overhead(traj)", "realtime x",
              "build s", "cpu/wall", "balanced", ""], rows, file=file)
     if any(r.get("synthesized") for r in result["scenarios"].values()):
         print("* benchmark-only variant of a shipped scenario (see _common.SYNTHESIZED)", file=file)

@@ -36,15 +36,15 @@ def scenarios(results: List[dict]) -> str:
     headers = ["scenario"]
     for r in results:
         lab = _label(r)
-        headers += ["bare us/step", "bare on traj.", "full us/step", "full, best run", "overhead",
-                    "overhead (traj.)", "realtime x", "cpu/wall"]
+        headers += ["bare us/step", "bare on traj.", "full us/step", "full, best run",
+                    "full, all-Python blocks", "overhead", "overhead (traj.)", "realtime x", "cpu/wall"]
     rows = []
     for n in names:
         row = [n]
         for r in results:
             s = r["parts"]["scenarios"]["scenarios"].get(n, {"error": "absent"})
             if "error" in s:
-                row += ["error"] + [""] * 7
+                row += ["error"] + [""] * 8
                 continue
             cont = s["time_step_s"] <= 0
             row += [C.fmt(s["bare_us_per_sim_ms"] if cont else s["bare_us_per_step"]["median"]),
@@ -53,6 +53,8 @@ def scenarios(results: List[dict]) -> str:
                     + f" ±{C.fmt(s['full_wall_s']['spread_pct'], 0)}%",
                     C.fmt(s["full_wall_s"]["min"] / s["duration_s"] * 1e3 if cont
                           else s["full_us_per_step"]["min"]),
+                    "-" if cont or "full_python_blocks_us_per_step" not in s
+                    else C.fmt(s["full_python_blocks_us_per_step"]["median"]),
                     "-" if cont else C.fmt(s["overhead_ratio"], 2),
                     C.fmt(s["overhead_ratio_trajectory"], 2),
                     C.fmt(s["realtime_factor"]), C.fmt(s.get("cpu_fraction_min"), 2)]
@@ -103,6 +105,23 @@ def sweep(results: List[dict]) -> str:
                      "OpenBLAS thread CPU s per run"], rows)
 
 
+def blocks(results: List[dict]) -> str:
+    rows = []
+    names = list((results[0]["parts"].get("blocks") or {}).get("blocks", {}))
+    for name in names:
+        row = [name]
+        for r in results:
+            b = ((r["parts"].get("blocks") or {}).get("blocks") or {}).get(name, {})
+            py, cp = b.get("python"), b.get("compiled")
+            row.append(f"{C.fmt(py['us_per_tick']['median'])} ({py['systems']})" if py else "-")
+            row.append(f"{C.fmt(cp['us_per_tick']['median'])} ({cp['systems']})" if cp else "-")
+        rows.append(row)
+    heads = ["block"]
+    for r in results:
+        heads += [f"Python, {_label(r)}", f"compiled, {_label(r)}"]
+    return md_table(heads, rows)
+
+
 def targets(results: List[dict]) -> str:
     rows = []
     for i, t in enumerate(results[0]["targets"]):
@@ -124,7 +143,9 @@ def main(argv=None) -> int:
         sections.append((f"Scenarios, {_label(r)} (median us per 1 ms plant step)", scenarios, [r]))
     for r in results:
         sections.append((f"Analysis, {_label(r)} (median seconds)", analysis, [r]))
-    sections += [("Sweep", sweep, results), ("Targets", targets, results)]
+    sections += [("Sweep", sweep, results),
+                 ("One block per 5 ms tick, us (leaf systems it adds)", blocks, results),
+                 ("Targets", targets, results)]
     for title, fn, rs in sections:
         try:
             text = fn(rs)
