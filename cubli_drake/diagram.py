@@ -203,9 +203,8 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_blocks: bool = True) -
 
     ``cpp_blocks``: every block with a C++ equivalent runs as one, the same law without
     Python at each tick: a true-state edge LQR (``control.state_feedback_cpp``), and the
-    compiled twins (``cubli_drake.compiled``) of the IMU error models, the AHRS and
-    multi-accelerometer estimators, the encoders, the parallel PID, the jump supervisor
-    and the brake.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
+    compiled twins (``cubli_drake.compiled``) of a single IMU's error model, the
+    encoders, the parallel PID, the jump supervisor and the brake.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
     the Python controller either way, in the diagram only in the Python case
     (``controller_in_diagram``).
     """

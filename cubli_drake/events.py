@@ -112,6 +112,15 @@ class BrakeActuator(LeafSystem):
         return self._T_b
 
     @property
+    def servo_delay(self) -> float:
+        return self._delay
+
+    @property
+    def hold_time(self) -> float:
+        """s; 0: on until the command is released."""
+        return self._hold
+
+    @property
     def wheel_velocity_index(self) -> int:
         return self._v
 

@@ -196,6 +196,12 @@ class ImuErrorModel(LeafSystem):
     def configs(self) -> List[ImuConfig]:
         return list(self._configs)
 
+    def error_coefficients(self):
+        """Per axis, 6 per IMU (accel x y z, gyro x y z): the white-noise standard
+        deviation per sample, the bias step per unit Gaussian, 1 + scale error, the full
+        scale and the quantization step (0: none)."""
+        return self._white, self._walk, self._scale, self._full, self._lsb
+
     def initial_state(self) -> np.ndarray:
         """The discrete state before the first sample: IMU by IMU, 6 zero readings, then
         the accel and gyro biases."""
@@ -266,9 +272,9 @@ def add_imus(
 
     Each IMU keeps its own Drake Accelerometer, Gyroscope and RandomSource (so a seed
     gives the same noise however they are grouped); a Multiplexer feeds the noise to
-    the shared model.  ``compiled``: the error model runs as its C++ twin
-    (``cubli_drake.compiled.sensors``; ``ImuHandles.error_model`` is then that block,
-    with the Python model as its ``twin_of``).
+    the shared model.  ``compiled``: an error model serving one IMU runs as its C++
+    twin (``cubli_drake.compiled.sensors``; ``ImuHandles.error_model`` is then that
+    block, with the Python model as its ``twin_of``); one serving several stays Python.
     """
     configs = list(configs) if configs is not None else [None] * len(mounts)
     if len(configs) != len(mounts):
@@ -303,7 +309,11 @@ def add_imus(
         errors = ImuErrorModel([configs[i] for i in group])
         errors.set_name(f"{mounts[group[0]].name}_errors" if len(group) == 1
                         else f"imu_errors_{int(rate) if float(rate).is_integer() else rate}hz")
-        if compiled:
+        # One IMU: the twin's tick is 2.3x cheaper.  Several: numpy does their 6N axes in
+        # one vector operation and the twin's Environment of 18N inputs costs as much
+        # (benchmarks/compiled_blocks.py: 30.8 against 32.5 us per tick for six), so
+        # such a model stays Python.
+        if compiled and len(group) == 1:
             from .compiled.sensors import add_compiled_imu_errors
 
             errors = add_compiled_imu_errors(builder, errors)

@@ -150,7 +150,7 @@ def _sensor_logs(compiled: bool, robot: str, pivot: str, eq: str, duration: floa
 
 
 @pytest.mark.parametrize("robot, pivot, eq", [
-    ("cubli_eth", "ball", "corner"),  # six IMUs in one model; driver speed with noise
+    ("cubli_eth", "ball", "corner"),  # driver speed with noise (its six IMUs stay Python)
     ("cubli_usp", "ball", "corner"),  # Hall sensors differenced
     ("cube1d", "hinge", "upright"),  # 2048 counts differenced
 ])
@@ -164,6 +164,59 @@ def test_compiled_imu_and_encoder_equal_the_python_models(robot, pivot, eq):
         np.testing.assert_allclose(cpp[k], py[k], rtol=0, atol=1e-12, err_msg=k)
     first = [k for k in py if k.endswith("_accel")][0]
     assert np.linalg.norm(py[first][:, 0]) > 9.0  # t = 0 already has a sample
+
+
+def test_compiled_error_model_of_six_imus_equals_the_python_model():
+    """One error model for N IMUs (``add_imus`` keeps such a model Python, as it is no
+    faster compiled): the twin, fed the same Accelerometers, Gyroscopes and noise as the
+    Python model in the same diagram, gives the same readings and stacked ports."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import Multiplexer, RandomSource
+    from pydrake.systems.sensors import Accelerometer, Gyroscope
+
+    from cubli_drake.compiled.sensors import add_compiled_imu_errors
+    from cubli_drake.sensors import ImuConfig, ImuErrorModel, mount_pose
+
+    spec = load_robot("cubli_eth")
+    b = DiagramBuilder()
+    cube = add_cube_plant(b, spec, PlantConfig(pivot="ball", time_step=1e-3))
+    plant = cube.plant
+    n = len(spec.imus)
+    model = b.AddSystem(ImuErrorModel([ImuConfig(rate=m.rate) for m in spec.imus]))
+    twin = add_compiled_imu_errors(b, ImuErrorModel([ImuConfig(rate=m.rate) for m in spec.imus]))
+    mux = b.AddSystem(Multiplexer([12] * n))
+    for i, mount in enumerate(spec.imus):
+        X_BS = mount_pose(mount)
+        acc = b.AddSystem(Accelerometer(cube.body, X_BS, plant.gravity_field().gravity_vector()))
+        gyro = b.AddSystem(Gyroscope(cube.body, X_BS))
+        b.Connect(plant.get_body_poses_output_port(), acc.get_body_poses_input_port())
+        b.Connect(plant.get_body_spatial_velocities_output_port(), acc.get_body_velocities_input_port())
+        b.Connect(plant.get_body_spatial_accelerations_output_port(), acc.get_body_accelerations_input_port())
+        b.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
+        b.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
+        noise = b.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / mount.rate))
+        b.Connect(noise.get_output_port(), mux.get_input_port(i))
+        for target in (model, twin):
+            b.Connect(acc.get_measurement_output_port(), target.GetInputPort(f"accel_true_{i}"))
+            b.Connect(gyro.get_measurement_output_port(), target.GetInputPort(f"gyro_true_{i}"))
+    for target in (model, twin):
+        b.Connect(mux.get_output_port(), target.GetInputPort("noise"))
+    names = ["accel_stacked", "gyro_stacked", "bias_3", "gyro_5"]
+    logs = {(k, t): LogVectorOutput(target.GetOutputPort(k), b, 0.005)
+            for k in names for t, target in (("py", model), ("cpp", twin))}
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    d.SetRandomContext(ctx, RandomGenerator(1))
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    set_equilibrium(cube, pc, "corner")
+    plant.SetVelocities(pc, np.linspace(0.3, 2.0, plant.num_velocities()))
+    twin.initialize(ctx)
+    sim.AdvanceTo(0.5)
+    for k in names:
+        a, c = logs[(k, "py")].FindLog(ctx).data(), logs[(k, "cpp")].FindLog(ctx).data()
+        np.testing.assert_allclose(c, a, rtol=0, atol=1e-12, err_msg=k)
+    assert np.abs(logs[("accel_stacked", "py")].FindLog(ctx).data()[:, 0]).max() > 5.0
 
 
 def test_compiled_pid_equals_the_python_pid():
@@ -204,6 +257,8 @@ def test_compiled_blocks_are_in_the_scenario_diagram():
     sd = build_scenario_diagram(load_scenario("diagrams/cube1d_jump_balance.yaml"))
     names = sorted(type(b.twin_of).__name__ for b in sd.compiled_blocks)
     assert names == ["BrakeActuator", "ImuErrorModel", "JumpSupervisor", "ParallelPid", "WheelEncoder"]
+    six = build_scenario_diagram(load_scenario("diagrams/cubli_eth_jump.yaml"))
+    assert "ImuErrorModel" not in {type(b.twin_of).__name__ for b in six.compiled_blocks}
     assert not sd.controller_in_diagram
     python = build_scenario_diagram(load_scenario("diagrams/cube1d_jump_balance.yaml"), cpp_blocks=False)
     assert python.compiled_blocks == [] and python.controller_in_diagram

@@ -22,19 +22,17 @@ def _unit(q):
     return [q[i] / n for i in range(4)]
 
 
-def _tick(blk, controller, torque, fallen, internal, tilt, law, new_internal):
+def _tick(blk, controller, torque, fallen, internal, tilt, law, new_internal, enable=None):
     """The next (torque, fallen, internal state) of ``DiscreteController._tick``.
 
     ``law``: the clipped torque of each wheel; ``new_internal``: the law's next state
-    given that torque; ``tilt``: the fall detector's angle."""
+    given that torque; ``tilt``: the fall detector's angle; ``enable``: the gate input's
+    variable (a gated controller)."""
     from pydrake.symbolic import abs as sabs, if_then_else, logical_or
 
     started = blk.t >= controller.start - 1e-12
-    fall_now = logical_or(fallen[0] > 0.5, sabs(tilt) > controller._fall_limit)
-    if controller.enable is not None:
-        on = blk.enable[0] >= 0.5
-    else:
-        on = None
+    fall_now = logical_or(fallen[0] > 0.5, sabs(tilt) > controller.fall_limit)
+    on = enable >= 0.5 if enable is not None else None
 
     def pick(hold, off, fell, run):
         v = if_then_else(fall_now, fell, run)
@@ -56,20 +54,19 @@ def add_compiled_pid(builder, pid: ParallelPid):
     from pydrake.symbolic import abs as sabs, atan2, if_then_else, logical_and, logical_or
 
     n, T, g = pid.num_wheels, pid.period, pid.gains
-    lim = min(pid._limit, BIG)
+    lim = min(pid.torque_limit, BIG)
     blk = BlockBuilder(pid.get_name() or "controller_pid", T)
     q = blk.input("quaternion", 4)
     w_B = blk.input("angular_velocity", 3)
     blk.input("wheel_angle", n)
     ws = blk.input("wheel_speed", n)
-    if pid.enable is not None:
-        blk.enable = blk.input("enable", 1)
+    (enable,) = blk.input("enable", 1) if pid.enable is not None else (None,)
     torque = blk.state("torque", [0.0] * n)
     fallen = blk.state("fallen", [0.0])
     s_t, s_w, prev_t, prev_w, primed = mem = blk.state("internal", [0.0] * 5)
 
-    theta, rate = hinge_angle_and_rate(_unit(q), w_B, pid._R_BM, atan2=atan2)
-    e_t, rate, e_w = blk.let("measurement", [theta - g.theta_ref, rate, 1.0 * ws[pid._wheel]])
+    theta, rate = hinge_angle_and_rate(_unit(q), w_B, pid.R_BM, atan2=atan2)
+    e_t, rate, e_w = blk.let("measurement", [theta - g.theta_ref, rate, 1.0 * ws[pid.wheel]])
     is_primed = primed > 0.5
     d_t = rate if g.angle_derivative == "rate" else if_then_else(is_primed, (e_t - prev_t) / T, 0.0)
     d_w = if_then_else(is_primed, (e_w - prev_w) / T, 0.0)
@@ -87,8 +84,8 @@ def add_compiled_pid(builder, pid: ParallelPid):
         return if_then_else(logical_and(logical_and(saturated, same), e != 0), s, s + e)
 
     new_mem = [integrate(s_t, e_t), integrate(s_w, e_w), 1.0 * e_t, 1.0 * e_w, 1.0 + 0.0 * e_t]
-    law = [u if i == pid._wheel else 0.0 * u for i in range(n)]
-    _tick(blk, pid, torque, fallen, mem, e_t, law, new_mem)
+    law = [u if i == pid.wheel else 0.0 * u for i in range(n)]
+    _tick(blk, pid, torque, fallen, mem, e_t, law, new_mem, enable)
     blk.output("torque", torque)
     blk.output("fallen", fallen)
     return blk.build(builder, twin_of=pid)

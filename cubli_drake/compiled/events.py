@@ -20,7 +20,7 @@ def add_compiled_brake(builder, brake: BrakeActuator):
     t = blk.t
     want = cmd > 0.5
     t_cmd = if_then_else(t0 < 0, t, t0)  # the servo starts moving
-    delay, hold = brake._delay, brake._hold
+    delay, hold = brake.servo_delay, brake.hold_time
     on_now = t - t_cmd >= delay - 1e-12
     if hold > 0:
         on_now = logical_and(on_now, t - t_cmd < delay + hold)

@@ -40,8 +40,7 @@ def add_compiled_imu_errors(builder, model):
     noise = blk.input("noise", 12 * n)
     x0 = model.initial_state()
     x = blk.state("x", x0)
-    white, walk = model._white, model._walk
-    scale, full, lsb = model._scale, model._full, model._lsb
+    white, walk, scale, full, lsb = model.error_coefficients()
 
     def measure(i, bias, with_noise):
         """IMU i's 6 readings from its true signals, biases and (maybe) the noise."""

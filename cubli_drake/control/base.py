@@ -74,6 +74,16 @@ class DiscreteController(LeafSystem):
         return self._start
 
     @property
+    def torque_limit(self) -> float:
+        """N m; inf for none."""
+        return self._limit
+
+    @property
+    def fall_limit(self) -> float:
+        """rad."""
+        return self._fall_limit
+
+    @property
     def num_wheels(self) -> int:
         return self._n
 

@@ -94,6 +94,14 @@ class ParallelPid(DiscreteController):
     def gains(self) -> ParallelPidGains:
         return self._g
 
+    @property
+    def wheel(self) -> int:
+        return self._wheel
+
+    @property
+    def R_BM(self) -> np.ndarray:
+        return self._R_BM
+
     def measure(self, context):
         """(e_theta, theta_rate, e_w) of this tick."""
         q = unit_quaternion(self.quaternion.Eval(context))
