@@ -2,7 +2,8 @@
 
 For every block that ``cubli_drake.compiled`` twins (from the cube1d jump scenario's
 diagram: IMU error model, wheel encoder, parallel PID, jump supervisor, brake; and
-cubli_eth's six-IMU error model), and for the Python AHRS for reference, a harness
+cubli_eth's six-IMU error model, which the diagram keeps Python because of what this
+measures), and for the Python AHRS for reference, a harness
 diagram holds the block alone with constant sources on its inputs, and the simulator
 runs 10 s of its 5 ms ticks (no plant: every simulator step is a tick).  Reported:
 microseconds per tick (median of ``--repeats``) and the leaf systems the block adds.
@@ -33,6 +34,15 @@ def _blocks(scenario: str) -> Dict[str, object]:
     sd = build_scenario_diagram(load_scenario(str(C.DIAGRAMS / f"{scenario}.yaml")), cpp_blocks=True)
     out = {type(b.twin_of).__name__: b.twin_of for b in sd.compiled_blocks}
     return out
+
+
+def _six_imu_model():
+    """cubli_eth's error model of six IMUs (add_imus keeps it Python; its twin is
+    measured here to show why)."""
+    from cubli_drake.robots import load_robot
+    from cubli_drake.sensors import ImuConfig, ImuErrorModel
+
+    return ImuErrorModel([ImuConfig(rate=m.rate) for m in load_robot("cubli_eth").imus])
 
 
 def _python_ahrs():
@@ -95,7 +105,7 @@ def run(quick: bool = False, repeats: Optional[int] = None) -> Dict[str, object]
     cases: Dict[str, Callable] = {}
     for kind in ("ImuErrorModel", "WheelEncoder", "ParallelPid", "JumpSupervisor", "BrakeActuator"):
         cases[f"cube1d {kind}"] = (lambda kind=kind: _blocks("cube1d_jump_balance")[kind])
-    cases["cubli_eth ImuErrorModel (6 IMUs)"] = lambda: _blocks("cubli_eth_jump")["ImuErrorModel"]
+    cases["cubli_eth ImuErrorModel (6 IMUs)"] = _six_imu_model
     out: Dict[str, object] = {"machine": C.machine_info(), "quick": quick, "repeats": repeats,
                               "duration_s": duration, "blocks": {}}
     for name, make in cases.items():

@@ -105,6 +105,34 @@ class HoldPose(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._latch)
         self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
 
+    @property
+    def until(self) -> float:
+        return self._until
+
+    @property
+    def stiffness(self) -> float:
+        return self._kp
+
+    @property
+    def damping(self) -> float:
+        return self._kd
+
+    @property
+    def num_positions(self) -> int:
+        return self._nq
+
+    @property
+    def num_velocities(self) -> int:
+        return self._nv
+
+    @property
+    def position_indices(self):
+        return list(self._q)
+
+    @property
+    def velocity_indices(self):
+        return list(self._v)
+
     def _latch(self, context, discrete_state):
         discrete_state.set_value(self._q0, self._state.Eval(context)[self._q])
 
@@ -131,7 +159,7 @@ class ScenarioDiagram:
     controller_in_diagram: bool = True  # False: its C++ equivalent runs instead
     # The compiled twins in the diagram (cubli_drake.compiled); ``initialize`` sets the
     # state of those that sample at t = 0 (``simulate.set_initial_state`` calls it).
-    compiled_blocks: List[CompiledBlock] = field(default_factory=list)
+    compiled_blocks: List[object] = field(default_factory=list)  # CompiledBlock, CompiledHoldPose
 
     def initialize(self, root_context) -> None:
         """After the plant's initial state is set: what the Python blocks'
@@ -204,7 +232,7 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_blocks: bool = True) -
     ``cpp_blocks``: every block with a C++ equivalent runs as one, the same law without
     Python at each tick: a true-state edge LQR (``control.state_feedback_cpp``), and the
     compiled twins (``cubli_drake.compiled``) of a single IMU's error model, the
-    encoders, the parallel PID, the jump supervisor and the brake.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
+    encoders, the parallel PID, the jump supervisor, the brake and the hand hold.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
     the Python controller either way, in the diagram only in the Python case
     (``controller_in_diagram``).
     """
@@ -284,8 +312,15 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_blocks: bool = True) -
     if s.disturbances:
         forces.append(add_disturbances(b, cube, s.disturbances))
     if s.initial.hold_until > 0:
-        hold = b.AddSystem(HoldPose(cube, s.initial.hold_until))
+        hold = HoldPose(cube, s.initial.hold_until)
         hold.set_name("hand_hold")
+        if cpp_blocks:  # its force is read at every plant step: in C++, not Python
+            from .compiled.hold import CompiledHoldPose
+
+            hold = CompiledHoldPose(b, hold)
+            compiled.append(hold)
+        else:
+            b.AddSystem(hold)
         b.Connect(plant.get_state_output_port(), hold.get_input_port())
         forces.append(hold.get_output_port())
     if len(forces) == 1:

@@ -262,3 +262,21 @@ def test_compiled_blocks_are_in_the_scenario_diagram():
     assert not sd.controller_in_diagram
     python = build_scenario_diagram(load_scenario("diagrams/cube1d_jump_balance.yaml"), cpp_blocks=False)
     assert python.compiled_blocks == [] and python.controller_in_diagram
+
+
+def test_compiled_hand_hold_equals_the_python_hold():
+    """cubli_usp on its corner held 10 deg off until 1 s (paper 003 Exp. 1): the C++ hold
+    gives the Python HoldPose's trajectory (bit for bit here), holds the pose, and lets
+    go at ``until``."""
+    s = load_scenario("diagrams/cubli_usp_corner_fl.yaml")
+    s.duration = 2.0
+    py, cpp = simulate(copy.deepcopy(s), cpp_blocks=False), simulate(copy.deepcopy(s), cpp_blocks=True)
+    np.testing.assert_allclose(cpp.states, py.states, rtol=0, atol=1e-12)
+    held = cpp.times < s.initial.hold_until - 0.05
+    # A stiff PD spring: it sags under gravity by 0.14 deg, then holds still.
+    assert np.all(np.abs(np.degrees(cpp.tilt[held]) - 10.0) < 0.25)
+    assert abs(cpp.tilt[held][-1] - cpp.tilt[held][-20]) < 1e-5
+    from cubli_drake.diagram import build_scenario_diagram
+
+    kinds = {type(b.twin_of).__name__ for b in build_scenario_diagram(s).compiled_blocks}
+    assert "HoldPose" in kinds
