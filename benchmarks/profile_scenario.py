@@ -31,8 +31,6 @@ import ast
 import copy
 import cProfile
 import functools
-import io
-import math
 import pstats
 import time
 from pathlib import Path

@@ -19,7 +19,7 @@ import json
 import subprocess
 import sys
 import time
-from typing import Dict, List, Optional
+from typing import Dict, List
 
 import _common as C
 

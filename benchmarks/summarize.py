@@ -34,8 +34,7 @@ def scenarios(results: List[dict]) -> str:
             if n not in names:
                 names.append(n)
     headers = ["scenario"]
-    for r in results:
-        lab = _label(r)
+    for _ in results:
         headers += ["bare us/step", "bare on traj.", "full us/step", "full, best run",
                     "full, all-Python blocks", "overhead", "overhead (traj.)", "realtime x", "cpu/wall"]
     rows = []
