@@ -234,7 +234,10 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_blocks: bool = True) -
     compiled twins (``cubli_drake.compiled``) of a single IMU's error model, the
     encoders, the parallel PID, the jump supervisor, the brake and the hand hold.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
     the Python controller either way, in the diagram only in the Python case
-    (``controller_in_diagram``).
+    (``controller_in_diagram``).  Running the diagram yourself: after setting the
+    plant's initial state, call ``ScenarioDiagram.initialize(context)`` (it writes the
+    compiled IMU's and encoder's first samples, the hand hold's pose: what the Python
+    blocks' initialization events do); ``simulate.set_initial_state`` calls it.
     """
     from .compiled.control import add_compiled_pid
 
