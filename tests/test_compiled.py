@@ -280,3 +280,33 @@ def test_compiled_hand_hold_equals_the_python_hold():
 
     kinds = {type(b.twin_of).__name__ for b in build_scenario_diagram(s).compiled_blocks}
     assert "HoldPose" in kinds
+
+
+def test_compiled_supervisor_retries_and_gives_up_as_the_python_one():
+    """Too slow a spin (1200 rpm): the brake, a failed jump, two retries at 1.15x the
+    speed, a catch that falls back, and the stop.  Every mode of the state machine, at
+    the same ticks in both."""
+    from cubli_drake.events import MODE_NAMES
+
+    s = load_scenario("diagrams/cube1d_jump_balance.yaml")
+    s.jump.supervisor.target_speed_rpm = 1200.0
+    s.duration = 18.0
+    py, cpp = simulate(copy.deepcopy(s), cpp_blocks=False), simulate(copy.deepcopy(s), cpp_blocks=True)
+    a, b = py.summary(), cpp.summary()
+    assert a["modes"] == b["modes"]
+    assert a["attempts"] == b["attempts"] == 3
+    assert {m["mode"] for m in a["modes"]} == set(MODE_NAMES)
+    assert py.fallen and cpp.fallen  # the supervisor stopped
+    np.testing.assert_array_equal(cpp.logs["mode"], py.logs["mode"])
+
+
+def test_compiled_ideal_brake_locks_the_wheel_as_the_python_one():
+    """The impulsive brake: the twin's ``damping`` output (1e6 N m s/rad while on) goes
+    into the plant's joint damping at the ticks (simulate._run_with_ideal_brake)."""
+    s = load_scenario("diagrams/cube1d_jump_balance.yaml")
+    s.duration, s.jump.brake.kind = 7.0, "ideal"
+    py, cpp = simulate(copy.deepcopy(s), cpp_blocks=False), simulate(copy.deepcopy(s), cpp_blocks=True)
+    assert py.summary()["modes"] == cpp.summary()["modes"] and cpp.summary()["jumped"]
+    np.testing.assert_array_equal(cpp.logs["brake_damping"], py.logs["brake_damping"])
+    assert cpp.logs["brake_damping"].max() == 1e6
+    np.testing.assert_allclose(cpp.states, py.states, atol=1e-9)
