@@ -310,3 +310,52 @@ def test_compiled_ideal_brake_locks_the_wheel_as_the_python_one():
     np.testing.assert_array_equal(cpp.logs["brake_damping"], py.logs["brake_damping"])
     assert cpp.logs["brake_damping"].max() == 1e6
     np.testing.assert_allclose(cpp.states, py.states, atol=1e-9)
+
+
+@pytest.mark.parametrize("derivative", ["rate", "difference"])
+def test_compiled_pid_tick_by_tick_with_saturation_and_gating(derivative):
+    """The Python ParallelPid and its twin on the same time-varying inputs (sines): the
+    angle's D term either way, a small torque limit (saturation and the held
+    integrators), the enable gate switching on and off, the fall latch."""
+    from pydrake.systems.primitives import Adder, Sine
+
+    from cubli_drake.compiled.control import add_compiled_pid
+    from cubli_drake.control.pid import ParallelPid, ParallelPidGains
+
+    b = DiagramBuilder()
+    R_BM = np.eye(3)
+    outs = {}
+    for kind in ("py", "cpp"):
+        pid = ParallelPid("cube1d", R_BM, ParallelPidGains(angle_derivative=derivative),
+                          torque_limit=0.5, start=0.02, gated=True)
+        pid.set_name(f"pid_{kind}")
+        outs[kind] = add_compiled_pid(b, pid) if kind == "cpp" else b.AddSystem(pid)
+    signals = {  # offset, amplitude, frequency (rad/s) per input
+        "quaternion": ([0.0, 0.0, 0.0, 1.0], [0.0, 0.3, 0.5, 0.0], 3.0),  # up to 53 deg
+        "angular_velocity": ([0.0] * 3, [2.0, 0.5, 0.1], 7.0),
+        "wheel_angle": ([0.0], [1.0], 1.0),
+        "wheel_speed": ([5.0], [40.0], 2.0),
+        "enable": ([0.6], [0.5], 4.0),  # off while sin < -0.2
+    }
+    for name, (offset, amp, w) in signals.items():
+        n = len(offset)
+        sine = b.AddSystem(Sine(np.asarray(amp), np.full(n, w), np.zeros(n)))
+        const = b.AddSystem(ConstantVectorSource(np.asarray(offset, float)))
+        add = b.AddSystem(Adder(2, n))
+        b.Connect(sine.get_output_port(0), add.get_input_port(0))
+        b.Connect(const.get_output_port(), add.get_input_port(1))
+        for target in outs.values():
+            b.Connect(add.get_output_port(), target.GetInputPort(name))
+    logs = {(k, p): LogVectorOutput(t.GetOutputPort(p), b, 0.005)
+            for k, t in outs.items() for p in ("torque", "fallen")}
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    sim.AdvanceTo(4.0)
+    tau_py = logs[("py", "torque")].FindLog(ctx).data()
+    tau_cpp = logs[("cpp", "torque")].FindLog(ctx).data()
+    np.testing.assert_allclose(tau_cpp, tau_py, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(logs[("cpp", "fallen")].FindLog(ctx).data(),
+                                  logs[("py", "fallen")].FindLog(ctx).data())
+    assert np.any(np.abs(tau_py) == 0.5) and np.any((np.abs(tau_py) > 0) & (np.abs(tau_py) < 0.5))
+    assert np.any(logs[("py", "fallen")].FindLog(ctx).data() > 0.5)
