@@ -104,7 +104,10 @@ class BrakeActuator(LeafSystem):
             return
         if t0 < 0:
             t0 = t  # the servo starts moving
-        on = 1.0 if (t - t0 >= self._delay - 1e-12 and (self._hold <= 0 or t - t0 < self._delay + self._hold)) else 0.0
+        # Both edges with a tolerance: tick times carry rounding, and an edge that
+        # falls on a tick must not depend on it.
+        on = 1.0 if (t - t0 >= self._delay - 1e-12
+                     and (self._hold <= 0 or t - t0 < self._delay + self._hold - 1e-12)) else 0.0
         discrete_state.set_value(self._x, [t0, on])
 
     @property
@@ -146,14 +149,35 @@ def add_brake(builder, cube, actuator: "BrakeActuator"):
     mux.set_name("brake_inputs")
     builder.Connect(engaged, mux.get_input_port(0))
     builder.Connect(speed.get_output_port(), mux.get_input_port(1))
-    on, w = Variable("engaged"), Variable("w")
     gain = actuator.friction_torque if actuator.kind == "modelled" else 0.0
-    out = [0.0 * on] * nv
-    out[actuator.wheel_velocity_index] = -gain * on * tanh(w / actuator.slip_speed)
-    friction = builder.AddSystem(SymbolicVectorSystem(input=[on, w], output=out))
+    if plant.time_step() > 0:
+        on, w = Variable("engaged"), Variable("w")
+        out = [0.0 * on] * nv
+        out[actuator.wheel_velocity_index] = -gain * on * tanh(w / actuator.slip_speed)
+        friction = builder.AddSystem(SymbolicVectorSystem(input=[on, w], output=out))
+    else:  # a SymbolicVectorSystem aborts a continuous diagram (docs/architecture.md)
+        friction = builder.AddSystem(_PadFriction(nv, actuator.wheel_velocity_index, gain,
+                                                  actuator.slip_speed))
     friction.set_name("brake_friction")
     builder.Connect(mux.get_output_port(), friction.get_input_port())
     return friction.get_output_port()
+
+
+class _PadFriction(LeafSystem):
+    """-gain engaged tanh(w / w_s) on one velocity: ``add_brake``'s friction on a
+    continuous plant, where its SymbolicVectorSystem cannot be."""
+
+    def __init__(self, nv: int, index: int, gain: float, slip_speed: float):
+        super().__init__()
+        self._nv, self._i, self._gain, self._ws = nv, index, gain, slip_speed
+        self.DeclareVectorInputPort("engaged_and_speed", 2)
+        self.DeclareVectorOutputPort("generalized_force", nv, self._calc)
+
+    def _calc(self, context, out):
+        on, w = self.get_input_port().Eval(context)
+        f = np.zeros(self._nv)
+        f[self._i] = -self._gain * on * math.tanh(w / self._ws)
+        out.SetFromVector(f)
 
 
 @dataclass

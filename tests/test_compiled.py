@@ -156,7 +156,8 @@ def _sensor_logs(compiled: bool, robot: str, pivot: str, eq: str, duration: floa
 ])
 def test_compiled_imu_and_encoder_equal_the_python_models(robot, pivot, eq):
     """Noise, bias random walk, saturation, quantization (ties to even) and the first
-    sample at t = 0: the twins give the Python models' readings, bit for bit here."""
+    sample at t = 0: the twins give the Python models' readings (to 1e-12; identical in
+    these 1 s runs)."""
     py = _sensor_logs(False, robot, pivot, eq, 1.0)
     cpp = _sensor_logs(True, robot, pivot, eq, 1.0)
     for k in py:
@@ -266,8 +267,8 @@ def test_compiled_blocks_are_in_the_scenario_diagram():
 
 def test_compiled_hand_hold_equals_the_python_hold():
     """cubli_usp on its corner held 10 deg off until 1 s (paper 003 Exp. 1): the C++ hold
-    gives the Python HoldPose's trajectory (bit for bit here), holds the pose, and lets
-    go at ``until``."""
+    gives the Python HoldPose's trajectory (to 1e-12; identical in this run), holds the
+    pose, and lets go at ``until``."""
     s = load_scenario("diagrams/cubli_usp_corner_fl.yaml")
     s.duration = 2.0
     py, cpp = simulate(copy.deepcopy(s), cpp_blocks=False), simulate(copy.deepcopy(s), cpp_blocks=True)
@@ -359,3 +360,55 @@ def test_compiled_pid_tick_by_tick_with_saturation_and_gating(derivative):
                                   logs[("py", "fallen")].FindLog(ctx).data())
     assert np.any(np.abs(tau_py) == 0.5) and np.any((np.abs(tau_py) > 0) & (np.abs(tau_py) < 0.5))
     assert np.any(logs[("py", "fallen")].FindLog(ctx).data() > 0.5)
+
+
+@pytest.mark.parametrize("k0, delay, hold", [(14, 0.05, 0.3), (8, 0.02, 0.3), (4, 0.05, 0.1), (15, 0.05, 0.3)])
+def test_brake_twin_releases_at_the_python_tick(k0, delay, hold):
+    """A command from tick k0 on: the pad engages after the servo delay and releases
+    after the hold at the same tick in both (a review found the twin one tick off when
+    its "commanded at" time was stored as an offset from -1)."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from cubli_drake.compiled.events import add_compiled_brake
+    from cubli_drake.events import BrakeActuator, BrakeConfig
+
+    cube = add_cube_plant(DiagramBuilder(), "cube1d", PlantConfig(pivot="hinge", time_step=1e-3))
+    bs = cube.robot.brakes[0]
+    T = 0.005
+    b = DiagramBuilder()
+
+    def make():
+        return BrakeActuator(cube, bs.wheel_joint, BrakeConfig(), T, delay, bs.friction_torque, hold)
+
+    py, twin = b.AddSystem(make()), add_compiled_brake(b, make())
+    on_at = k0 * T - T / 2
+    src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        [0.0, on_at, 100.0], np.array([[0.0, 1.0, 1.0]]))))
+    for target in (py, twin):
+        b.Connect(src.get_output_port(), target.GetInputPort("command"))
+    lp = LogVectorOutput(py.GetOutputPort("engaged"), b, T)
+    lc = LogVectorOutput(twin.GetOutputPort("engaged"), b, T)
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    sim.AdvanceTo(k0 * T + delay + hold + 0.1)
+    a, c = lp.FindLog(ctx).data()[0], lc.FindLog(ctx).data()[0]
+    np.testing.assert_array_equal(c, a)
+    assert a.sum() == round(hold / T)  # on for exactly the hold time
+
+
+def test_a_jump_on_a_continuous_plant_runs_with_a_python_pad():
+    """The brake's friction is a SymbolicVectorSystem on discrete plants; on a continuous
+    one (where that aborts the process) a Python system with the same law runs."""
+    from cubli_drake.events import _PadFriction
+
+    f = _PadFriction(3, 1, 0.2, 10.0)
+    c = f.CreateDefaultContext()
+    for on, w in ((1.0, 5.0), (1.0, -30.0), (0.0, 5.0)):
+        f.get_input_port().FixValue(c, [on, w])
+        np.testing.assert_allclose(f.get_output_port().Eval(c), [0.0, -0.2 * on * math.tanh(w / 10.0), 0.0])
+    s = load_scenario("diagrams/cube1d_jump_balance.yaml")
+    s.plant.time_step, s.duration = 0.0, 0.02
+    r = simulate(s)
+    assert r.summary()["modes"][0]["mode"] == "lying" and not r.fallen

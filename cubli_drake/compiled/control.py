@@ -6,8 +6,10 @@ law, clipped to the torque limit; then the law's own state.  ``add_compiled_pid`
 paper 000's parallel PID (``control.pid.ParallelPid``) in it.  The hinge angle is
 ``control.base.hinge_angle_and_rate`` itself, called with the symbolic ``atan2``.
 
-Not carried over: the Python tick's replacement of a non-finite torque by zero (the
-inputs cannot be NaN here, Drake's symbolic environment rejects them).
+Not carried over: the Python tick's replacement of a non-finite torque by zero.  A
+non-finite input (the simulated sensors produce none) propagates to the torque, or makes
+the evaluation raise (the square root of a NaN): use the Python blocks for
+fault-injection studies.
 """
 
 from ..control.base import hinge_angle_and_rate
@@ -16,9 +18,10 @@ from .block import BIG, BlockBuilder, clamp
 
 
 def _unit(q):
-    from pydrake.symbolic import sqrt
+    from pydrake.symbolic import if_then_else, sqrt
 
     n = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    n = if_then_else(n > 1e-300, n, 1.0)  # a zero quaternion must not raise (Evaluate)
     return [q[i] / n for i in range(4)]
 
 

@@ -16,15 +16,19 @@ def add_compiled_brake(builder, brake: BrakeActuator):
 
     blk = BlockBuilder(brake.get_name() or "brake", brake.period)
     (cmd,) = blk.input("command", 1)
-    t0, on = blk.state("x", [-1.0, 0.0])
+    # [commanded, commanded at, on]: the Python model's "t0 = -1" as a flag, so that no
+    # state has a non-zero initial value (stored as an offset, a time would lose an ulp
+    # and move the release by a tick).
+    commanded, t0, on = blk.state("x", [0.0, 0.0, 0.0])
     t = blk.t
     want = cmd > 0.5
-    t_cmd = if_then_else(t0 < 0, t, t0)  # the servo starts moving
+    t_cmd = if_then_else(commanded > 0.5, t0, t)  # the servo starts moving
     delay, hold = brake.servo_delay, brake.hold_time
     on_now = t - t_cmd >= delay - 1e-12
     if hold > 0:
-        on_now = logical_and(on_now, t - t_cmd < delay + hold)
-    blk.next_state("x", [if_then_else(want, t_cmd, -1.0), if_then_else(logical_and(want, on_now), 1.0, 0.0)])
+        on_now = logical_and(on_now, t - t_cmd < delay + hold - 1e-12)
+    blk.next_state("x", [if_then_else(want, 1.0, 0.0), if_then_else(want, t_cmd, 0.0),
+                         if_then_else(logical_and(want, on_now), 1.0, 0.0)])
     engaged = if_then_else(on > 0.5, 1.0, 0.0)
     blk.output("damping", [IDEAL_DAMPING * engaged if brake.kind == "ideal" else 0.0 * on])
     blk.output("engaged", [engaged])
@@ -80,7 +84,7 @@ def add_compiled_supervisor(builder, sup: JumpSupervisor):
     b_flight = go(BALANCE, catch, go(FAILED, logical_and(lying, settled)))
     b_balance = go(FAILED, lying)
     # FAILED: retry faster, or stop.
-    retry = logical_and(attempts < c.retries - 0.5,
+    retry = logical_and(attempts < c.retries,
                         target * c.retry_factor <= c.max_speed_rpm * 2 * math.pi / 60)
     again = [LYING + zero, t + zero, attempts + 1.0, target * c.retry_factor, sign, zero]
     b_failed = [if_then_else(retry, a, s) for a, s in zip(again, [STOPPED + zero, t + zero] + stay()[2:])]

@@ -2,8 +2,10 @@
 
 Each reads the configuration of the Python system it replaces (validated there) and
 builds the same update as symbolic expressions (``block.BlockBuilder``).  Same ports,
-same discrete state, same sampling instants; ``tests/test_compiled.py`` checks the
-trajectories against the Python systems.
+same sampling instants, the same readings; the held state is stored as an offset from
+its initial value (``block``), so a bias random walk can differ from the Python one by
+~1e-16 over a long run.  ``tests/test_compiled.py`` checks them against the Python
+systems.
 """
 
 import math
