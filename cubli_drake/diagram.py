@@ -234,10 +234,14 @@ def build_scenario_diagram(s: Scenario, meshcat=None, cpp_blocks: bool = True) -
     compiled twins (``cubli_drake.compiled``) of a single IMU's error model, the
     encoders, the parallel PID, the jump supervisor, the brake and the hand hold.  False, or a continuous plant, keeps every Python system.  ``ScenarioDiagram.controller`` is
     the Python controller either way, in the diagram only in the Python case
-    (``controller_in_diagram``).  Running the diagram yourself: after setting the
-    plant's initial state, call ``ScenarioDiagram.initialize(context)`` (it writes the
-    compiled IMU's and encoder's first samples, the hand hold's pose: what the Python
-    blocks' initialization events do); ``simulate.set_initial_state`` calls it.
+    (``controller_in_diagram``).  Running the diagram yourself: after
+    ``SetRandomContext`` (which resets every state) and after setting the plant's initial
+    state, call ``ScenarioDiagram.initialize(context)``: it writes the compiled IMU's
+    and encoder's first samples and the hand hold's pose, what the Python blocks'
+    initialization events do (``simulate.set_initial_state`` calls it).  Without it
+    those twins start from zero readings and a zero pose, and the run differs.  (An
+    automatic version, a Python system sampling at Drake's Initialize, cost 8 us per
+    plant step in cube1d_balance_pid: ~1 us per step for each Python system, idle.)
     """
     from .compiled.control import add_compiled_pid
 

@@ -360,8 +360,8 @@ class WheelSpeedObserver(LeafSystem):
         self._angle_in = self.DeclareVectorInputPort("angle", num_wheels)
         self._torque_in = self.DeclareVectorInputPort("torque", num_wheels)
         self._x = self.DeclareDiscreteState(2 * num_wheels)
+        self._primed = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         n = num_wheels
         xd = {self.xd_ticket()}
         self.DeclareVectorOutputPort("angle", n, lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).value()[:n]), prerequisites_of_calc=xd)
@@ -372,10 +372,14 @@ class WheelSpeedObserver(LeafSystem):
         tau_c, b_w, c_d = self._friction
         return np.sign(w) * (tau_c + b_w * np.abs(w) + c_d * w * w)
 
-    def _initialize(self, context, discrete_state):
-        discrete_state.set_value(self._x, np.concatenate([self._angle_in.Eval(context), np.zeros(self._n)]))
-
     def _update(self, context, discrete_state):
+        if context.get_discrete_state(self._primed).value()[0] < 0.5:
+            # The first sample starts the estimate at the measured angle, at rest.  (At
+            # initialization the encoder's own first sample may not be there yet: Drake
+            # runs all initialization events on the state before any of them.)
+            discrete_state.set_value(self._x, np.concatenate([self._angle_in.Eval(context), np.zeros(self._n)]))
+            discrete_state.set_value(self._primed, [1.0])
+            return
         x = context.get_discrete_state(self._x).value()
         n, T = self._n, self._T
         theta, w = x[:n], x[n:]

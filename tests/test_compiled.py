@@ -412,3 +412,37 @@ def test_a_jump_on_a_continuous_plant_runs_with_a_python_pad():
     s.plant.time_step, s.duration = 0.0, 0.02
     r = simulate(s)
     assert r.summary()["modes"][0]["mode"] == "lying" and not r.fallen
+
+
+def _raw_run(s, cpp_blocks, duration, wheel_angles=None):
+    """The scenario diagram under a plain Simulator: no package code between building
+    and AdvanceTo but setting the plant's initial state."""
+    from cubli_drake.diagram import build_scenario_diagram
+    from cubli_drake.simulate import set_initial_state
+
+    sd = build_scenario_diagram(copy.deepcopy(s), cpp_blocks=cpp_blocks)
+    sim = Simulator(sd.diagram)
+    ctx = sim.get_mutable_context()
+    sd.diagram.SetRandomContext(ctx, RandomGenerator(0))
+    set_initial_state(sd, ctx)
+    if wheel_angles is not None:
+        pc = sd.cube.plant.GetMyMutableContextFromRoot(ctx)
+        for joint, q in zip(sd.cube.wheel_joints, wheel_angles):
+            joint.set_angle(pc, q)
+        sd.initialize(ctx)  # the state changed after set_initial_state's own call
+    sim.AdvanceTo(duration)
+    return sd.loggers["plant_state"].FindLog(ctx).data()
+
+
+def test_compiled_blocks_initialize_as_the_python_blocks():
+    """A plain Simulator, the plant's state set, then ``ScenarioDiagram.initialize``
+    (what ``set_initial_state`` calls; the twins' first samples, the hold's pose): the
+    Python diagram's trajectory, with the wheels off zero too (the encoder's first
+    sample, which paper 003's wheel observer starts from)."""
+    s = load_scenario("diagrams/cubli_usp_corner_fl.yaml")
+    a = _raw_run(s, False, 0.3, wheel_angles=(1.0, -2.0, 0.5))
+    b = _raw_run(s, True, 0.3, wheel_angles=(1.0, -2.0, 0.5))
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+    s = load_scenario("diagrams/cube1d_balance_pid.yaml")
+    s.sensors.noise, s.initial.tilt_deg = False, 2.0
+    np.testing.assert_allclose(_raw_run(s, True, 1.0), _raw_run(s, False, 1.0), atol=1e-8)
