@@ -184,6 +184,31 @@ class BlockBuilder:
         w = z + hidden
         nw = len(w)
 
+        def as_slice(r0, n):
+            """Rows r0 .. r0+n of the state outputs as a slice [a, b) of w with no
+            offset, or None."""
+            idx = []
+            for r in range(r0, r0 + n):
+                kind, val = rows[r]
+                if offsets[r] != 0.0:
+                    return None
+                if kind == "h":
+                    idx.append(len(z) + val)
+                    continue
+                nonzero = np.flatnonzero(val)
+                if len(nonzero) != 1 or val[nonzero[0]] != 1.0:
+                    return None
+                idx.append(int(nonzero[0]))
+            return (idx[0], idx[0] + n) if idx == list(range(idx[0], idx[0] + n)) else None
+
+        slices, r = [], 0
+        for _, n in state_outputs:
+            slices.append(as_slice(r, n))
+            r += n
+        # Outputs that are plain slices of the held state come straight from the one
+        # Demultiplexer that also splits it into the stages' groups (no AffineSystem).
+        direct = bool(state_outputs) and all(sl is not None for sl in slices)
+
         # Signal groups (variables, output port): the inputs (one Multiplexer), the held
         # state, each let.  Each stage reads only the groups it uses: every variable
         # read is an Environment entry built at each evaluation, the main cost here.
@@ -201,15 +226,25 @@ class BlockBuilder:
         hold = builder.AddSystem(ZeroOrderHold(T, nw))
         hold.set_name(self.name)
         groups = [(u, entry.get_output_port())]
-        # The held state as one group per declared state (and one for the held outputs).
-        parts = [v for _, v, _ in self._states] + ([hidden] if hidden else [])
-        if len(parts) == 1:
-            groups.append((parts[0], hold.get_output_port()))
+        # The held state split at every declared state (and the held outputs), and at
+        # the direct outputs' ends: each piece is a group.
+        cuts, k = {0, nw}, 0
+        for _, v, _ in self._states:
+            k += len(v)
+            cuts.add(k)
+        if direct:
+            for a, b in slices:
+                cuts.update((a, b))
+        cuts = sorted(cuts)
+        pieces = list(zip(cuts[:-1], cuts[1:]))
+        if len(pieces) == 1:
+            piece_ports = [hold.get_output_port()]
         else:
-            split = builder.AddSystem(Demultiplexer([len(v) for v in parts]))
+            split = builder.AddSystem(Demultiplexer([b - a for a, b in pieces]))
             split.set_name(f"{self.name}_state")
             builder.Connect(hold.get_output_port(), split.get_input_port())
-            groups += [(v, split.get_output_port(i)) for i, v in enumerate(parts)]
+            piece_ports = [split.get_output_port(i) for i in range(len(pieces))]
+        groups += [(w[a:b], p) for (a, b), p in zip(pieces, piece_ports)]
 
         def stage(name, exprs):
             """A stateless system computing ``exprs`` from the groups they read."""
@@ -235,7 +270,18 @@ class BlockBuilder:
         builder.Connect(stage("update", z_next + h_next), hold.get_input_port())
 
         outputs: Dict[str, object] = {}
-        if state_outputs:
+        if direct:
+            for (name, _), (a, b) in zip(state_outputs, slices):
+                mine = [p for (pa, pb), p in zip(pieces, piece_ports) if a <= pa and pb <= b]
+                if len(mine) == 1:
+                    outputs[name] = mine[0]
+                else:
+                    mux = builder.AddSystem(Multiplexer([pb - pa for pa, pb in pieces if a <= pa and pb <= b]))
+                    mux.set_name(f"{self.name}_{name}")
+                    for i, p in enumerate(mine):
+                        builder.Connect(p, mux.get_input_port(i))
+                    outputs[name] = mux.get_output_port()
+        elif state_outputs:
             S = np.zeros((len(rows), nw))
             for r, (kind, val) in enumerate(rows):
                 if kind == "z":
