@@ -163,7 +163,8 @@ class ScenarioDiagram:
 
     def initialize(self, root_context) -> None:
         """After the plant's initial state is set: what the Python blocks'
-        initialization events do (the IMU's and the encoder's first samples)."""
+        initialization events do (the IMU's and the encoder's first samples, the hand
+        hold's pose)."""
         for block in self.compiled_blocks:
             block.initialize(root_context)
 
@@ -200,8 +201,8 @@ def add_state_sources(b: DiagramBuilder, cube: CubePlant, s: Scenario, compiled:
     """The ports ``STATE_PORTS`` a controller reads, as the scenario's ``estimator`` says:
     the plant's true state (``TrueState``), or the estimator's attitude and rate with the
     wheel encoders' angles and speeds.  Returns (sources by port name, estimator or None,
-    TrueState or None, the compiled blocks added).  ``compiled``: the IMU error models,
-    the estimator and the encoders as their C++ twins (``cubli_drake.compiled``)."""
+    TrueState or None, the compiled blocks added).  ``compiled``: a single IMU's error
+    model and the encoders as their C++ twins (``cubli_drake.compiled``)."""
     if s.estimator == "true_state":
         truth = b.AddSystem(TrueState(cube))
         truth.set_name("true_state")
@@ -212,7 +213,7 @@ def add_state_sources(b: DiagramBuilder, cube: CubePlant, s: Scenario, compiled:
                              bias_window=s.sensors.bias_window, compiled=compiled)
     estimator = handles.estimators[s.estimator]
     enc = add_wheel_encoders(b, cube, compiled=compiled)
-    blocks = [x for x in dict.fromkeys([h.error_model for h in handles.imus] + [estimator, enc.system])
+    blocks = [x for x in dict.fromkeys([h.error_model for h in handles.imus] + [enc.system])
               if isinstance(x, CompiledBlock)]
     sources = {"quaternion": estimator.GetOutputPort("quaternion"),
                "angular_velocity": estimator.GetOutputPort("angular_velocity"),

@@ -92,4 +92,3 @@ def add_estimators(
                 builder.Connect(mux.get_output_port(), multi.GetInputPort(port))
         out.estimators["multi_accelerometer"] = multi
     return out
-

@@ -192,10 +192,6 @@ class ImuErrorModel(LeafSystem):
     def num_imus(self) -> int:
         return self._n
 
-    @property
-    def configs(self) -> List[ImuConfig]:
-        return list(self._configs)
-
     def error_coefficients(self):
         """Per axis, 6 per IMU (accel x y z, gyro x y z): the white-noise standard
         deviation per sample, the bias step per unit Gaussian, 1 + scale error, the full
@@ -261,6 +257,27 @@ def add_imu(
     return add_imus(builder, cube, [mount], [config])[0]
 
 
+def add_ideal_imu(builder: DiagramBuilder, cube: CubePlant, mount: ImuMount, rate: float):
+    """One IMU's ideal sensors and noise: Drake's Accelerometer and Gyroscope at
+    ``mount``, wired to the plant, and the RandomSource of 12 unit Gaussians sampled at
+    ``rate`` that an ``ImuErrorModel`` reads.  Returns (X_BS, accelerometer, gyroscope,
+    noise source)."""
+    plant = cube.plant
+    X_BS = mount_pose(mount)
+    accel = builder.AddSystem(Accelerometer(cube.body, X_BS, plant.gravity_field().gravity_vector()))
+    accel.set_name(f"{mount.name}_accelerometer")
+    gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
+    gyro.set_name(f"{mount.name}_gyroscope")
+    builder.Connect(plant.get_body_poses_output_port(), accel.get_body_poses_input_port())
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.get_body_velocities_input_port())
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
+    noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / rate))
+    noise.set_name(f"{mount.name}_noise")
+    return X_BS, accel, gyro, noise
+
+
 def add_imus(
     builder: DiagramBuilder,
     cube: CubePlant,
@@ -281,8 +298,6 @@ def add_imus(
         raise SensorConfigError(f"add_imus: {len(mounts)} mounts but {len(configs)} configs")
     configs = [c or ImuConfig(rate=m.rate) for m, c in zip(mounts, configs)]
     side = cube.robot.cube_side
-    plant = cube.plant
-    gravity = plant.gravity_field().gravity_vector()
     ideal = []
     for mount, config in zip(mounts, configs):
         config.validate(f"imu '{mount.name}'")
@@ -290,19 +305,7 @@ def add_imus(
             raise SensorConfigError(
                 f"imu '{mount.name}'.xyz {list(mount.xyz)} lies outside the body [0, {side}]^3"
             )
-        X_BS = mount_pose(mount)
-        accel = builder.AddSystem(Accelerometer(cube.body, X_BS, gravity))
-        accel.set_name(f"{mount.name}_accelerometer")
-        gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
-        gyro.set_name(f"{mount.name}_gyroscope")
-        builder.Connect(plant.get_body_poses_output_port(), accel.get_body_poses_input_port())
-        builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.get_body_velocities_input_port())
-        builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
-        builder.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
-        builder.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
-        noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / config.rate))
-        noise.set_name(f"{mount.name}_noise")
-        ideal.append((X_BS, accel, gyro, noise))
+        ideal.append(add_ideal_imu(builder, cube, mount, config.rate))
     handles: List[Optional[ImuHandles]] = [None] * len(mounts)
     for rate in dict.fromkeys(c.rate for c in configs):
         group = [i for i, c in enumerate(configs) if c.rate == rate]

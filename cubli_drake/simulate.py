@@ -169,14 +169,15 @@ def _run_with_ideal_brake(sd: ScenarioDiagram, simulator, context, progress: boo
     plant = cube.plant
     pc = plant.GetMyMutableContextFromRoot(context)
     joint = plant.GetJointByName(cube.robot.brakes[0].wheel_joint, cube.model)
+    damping = sd.brake.GetOutputPort("damping")
+    damping_context = damping.get_system().GetMyContextFromRoot(context)
     base = joint.GetDamping(pc)
     applied = base
     T = s.controller.period
     n = int(math.ceil(s.duration / T - 1e-9))
     for k in range(1, n + 1):
         simulator.AdvanceTo(min(s.duration, k * T))
-        port = sd.brake.GetOutputPort("damping")
-        d = base + port.Eval(port.get_system().GetMyContextFromRoot(context))[0]
+        d = base + damping.Eval(damping_context)[0]
         if d != applied:
             joint.SetDamping(pc, d)
             applied = d

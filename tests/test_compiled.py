@@ -171,12 +171,10 @@ def test_compiled_error_model_of_six_imus_equals_the_python_model():
     """One error model for N IMUs (``add_imus`` keeps such a model Python, as it is no
     faster compiled): the twin, fed the same Accelerometers, Gyroscopes and noise as the
     Python model in the same diagram, gives the same readings and stacked ports."""
-    from pydrake.common import RandomDistribution
-    from pydrake.systems.primitives import Multiplexer, RandomSource
-    from pydrake.systems.sensors import Accelerometer, Gyroscope
+    from pydrake.systems.primitives import Multiplexer
 
     from cubli_drake.compiled.sensors import add_compiled_imu_errors
-    from cubli_drake.sensors import ImuConfig, ImuErrorModel, mount_pose
+    from cubli_drake.sensors import ImuConfig, ImuErrorModel, add_ideal_imu
 
     spec = load_robot("cubli_eth")
     b = DiagramBuilder()
@@ -187,15 +185,7 @@ def test_compiled_error_model_of_six_imus_equals_the_python_model():
     twin = add_compiled_imu_errors(b, ImuErrorModel([ImuConfig(rate=m.rate) for m in spec.imus]))
     mux = b.AddSystem(Multiplexer([12] * n))
     for i, mount in enumerate(spec.imus):
-        X_BS = mount_pose(mount)
-        acc = b.AddSystem(Accelerometer(cube.body, X_BS, plant.gravity_field().gravity_vector()))
-        gyro = b.AddSystem(Gyroscope(cube.body, X_BS))
-        b.Connect(plant.get_body_poses_output_port(), acc.get_body_poses_input_port())
-        b.Connect(plant.get_body_spatial_velocities_output_port(), acc.get_body_velocities_input_port())
-        b.Connect(plant.get_body_spatial_accelerations_output_port(), acc.get_body_accelerations_input_port())
-        b.Connect(plant.get_body_poses_output_port(), gyro.get_body_poses_input_port())
-        b.Connect(plant.get_body_spatial_velocities_output_port(), gyro.get_body_velocities_input_port())
-        noise = b.AddSystem(RandomSource(RandomDistribution.kGaussian, 12, 1.0 / mount.rate))
+        _, acc, gyro, noise = add_ideal_imu(b, cube, mount, mount.rate)
         b.Connect(noise.get_output_port(), mux.get_input_port(i))
         for target in (model, twin):
             b.Connect(acc.get_measurement_output_port(), target.GetInputPort(f"accel_true_{i}"))

@@ -272,13 +272,13 @@ class BlockBuilder:
         outputs: Dict[str, object] = {}
         if direct:
             for (name, _), (a, b) in zip(state_outputs, slices):
-                mine = [p for (pa, pb), p in zip(pieces, piece_ports) if a <= pa and pb <= b]
+                mine = [(pb - pa, p) for (pa, pb), p in zip(pieces, piece_ports) if a <= pa and pb <= b]
                 if len(mine) == 1:
-                    outputs[name] = mine[0]
+                    outputs[name] = mine[0][1]
                 else:
-                    mux = builder.AddSystem(Multiplexer([pb - pa for pa, pb in pieces if a <= pa and pb <= b]))
+                    mux = builder.AddSystem(Multiplexer([n for n, _ in mine]))
                     mux.set_name(f"{self.name}_{name}")
-                    for i, p in enumerate(mine):
+                    for i, (_, p) in enumerate(mine):
                         builder.Connect(p, mux.get_input_port(i))
                     outputs[name] = mux.get_output_port()
         elif state_outputs:
@@ -351,9 +351,6 @@ class CompiledBlock:
             raise ValueError(f"block {self._name!r} has no output port {name!r} "
                              f"(it has {', '.join(self._outputs)})") from None
 
-    def has_output_port(self, name: str) -> bool:
-        return name in self._outputs
-
     def initialize(self, root_context) -> None:
         """The state at t = 0: the ``initial`` expressions of the inputs (and the
         declared initial state), if any; the held outputs follow it."""
@@ -374,7 +371,3 @@ class CompiledBlock:
         """The block's state x (not the stored z = x - x0)."""
         ctx = self.system.GetMyContextFromRoot(root_context)
         return ctx.get_discrete_state_vector().value()[:len(self._x0)] + self._x0
-
-    def output_value(self, name: str, root_context) -> np.ndarray:
-        port = self.GetOutputPort(name)
-        return port.Eval(port.get_system().GetMyContextFromRoot(root_context))

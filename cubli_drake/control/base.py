@@ -132,11 +132,17 @@ class DiscreteController(LeafSystem):
         self.update_internal_state(context, discrete_state, m, tau)
 
 
+def _up_components(q):
+    """The third row of R_WB (paper 000 eq. 7) as three scalars (floats or symbolic
+    expressions alike)."""
+    w, x, y, z = q
+    return 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+
+
 def up_in_body(q) -> np.ndarray:
     """The world's up, expressed in the body frame, for a unit quaternion of R_WB:
-    the third row of R_WB (paper 000 eq. 7), in float arithmetic (no 3x3 product)."""
-    w, x, y, z = q
-    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+    the third row of R_WB, in float arithmetic (no 3x3 product)."""
+    return np.array(_up_components(q))
 
 
 def hinge_angle_and_rate(q, omega_B, R_BM: np.ndarray, atan2=math.atan2):
@@ -147,8 +153,7 @@ def hinge_angle_and_rate(q, omega_B, R_BM: np.ndarray, atan2=math.atan2):
     Scalar-generic: with ``atan2=pydrake.symbolic.atan2`` it builds the same formula as
     expressions (``cubli_drake.compiled``).
     """
-    w, x, y, z = q
-    u0, u1, u2 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)  # up_B
+    u0, u1, u2 = _up_components(q)  # up_B
     R = R_BM.tolist() if hasattr(R_BM, "tolist") else R_BM
     # up_M = R_BM^T up_B: only its y and z; the rate is omega's component along M's x.
     uy = R[0][1] * u0 + R[1][1] * u1 + R[2][1] * u2
