@@ -5,14 +5,12 @@ description: "cube1d on its hinge, parallel PID + AHRS, struck at 3 s"
 robot: cube1d
 plant:
   pivot: hinge
-  time_step: 0.001
-estimator: ahrs
+  multibody: {time_step: 0.001}
+estimator: !Ahrs {}
 sensors:
   noise: true
-  seed: 0
   bias_window: 1.0
-controller:
-  type: pid
+controller: !Pid
   period: 0.005
   start: 0.01              # s; one estimator sample after power-on
 initial:
@@ -23,4 +21,5 @@ disturbances:
   - start: 3.0
     duration: 0.01
     torque: [3.9, 0.0, 0.0]
+random_seed: 0
 duration: 20.0

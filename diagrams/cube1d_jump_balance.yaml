@@ -6,23 +6,20 @@ description: "cube1d jump-up from lying and balance: spin-up, brake, flight, cat
 robot: cube1d
 plant:
   pivot: hinge
-  time_step: 0.001
-estimator: ahrs
+  multibody: {time_step: 0.001}
+estimator: !Ahrs {}
 sensors:
   noise: true
-  seed: 0
   bias_window: 1.0
-controller:
-  type: pid
+controller: !Pid
   period: 0.005
+brake:
+  kind: modelled
 jump:
-  enabled: true
-  brake:
-    kind: modelled
-  supervisor:
-    target_speed_rpm: 3000.0
-    spin_up_time: 5.0
-    start: 1.0
+  target_speed_rpm: 3000.0
+  spin_up_time: 5.0
+  start: 1.0
 initial:
   equilibrium: lying
+random_seed: 0
 duration: 20.0

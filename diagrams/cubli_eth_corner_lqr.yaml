@@ -8,17 +8,17 @@ description: "cubli_eth on its corner, LQR with the six-accelerometer tilt estim
 robot: cubli_eth
 plant:
   pivot: ball
-  time_step: 0.001
-estimator: multi_accelerometer
+  multibody: {time_step: 0.001}
+estimator: !MultiAccelerometer {}
 sensors:
   noise: true
-  seed: 0
-controller:
-  type: lqr
+controller: !Lqr
+  balance: corner
   period: 0.005
   start: 1.0
 initial:
   equilibrium: corner
   tilt_deg: 5.0
   hold_until: 1.0
+random_seed: 0
 duration: 8.0

@@ -4,10 +4,9 @@ description: "cubli_eth on its edge (hinge), discrete LQR, released at 5 deg"
 robot: cubli_eth
 plant:
   pivot: hinge
-  time_step: 0.001
-estimator: true_state
-controller:
-  type: lqr
+  multibody: {time_step: 0.001}
+estimator: !TrueState {}
+controller: !Lqr
   period: 0.005
 initial:
   equilibrium: upright

@@ -19,17 +19,16 @@ description: "cubli_eth on its edge under the nominal LQR, six-accelerometer est
 robot: cubli_eth
 plant:
   pivot: hinge
-  time_step: 0.0
-estimator: multi_accelerometer
+  multibody: {time_step: 0.0}
+estimator: !MultiAccelerometer {}
 sensors:
   noise: true
-  seed: 0
-controller:
-  type: lqr
+controller: !Lqr
   period: 0.005
   start: 1.0
 initial:
   equilibrium: upright
   tilt_deg: 0.0
   hold_until: 1.0
+random_seed: 0
 duration: 10.0

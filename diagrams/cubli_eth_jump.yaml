@@ -7,23 +7,20 @@ description: "cubli_eth face to edge on the ground (free pivot), brake wheel 1, 
 robot: cubli_eth
 plant:
   pivot: free
-  time_step: 0.001
-estimator: multi_accelerometer
+  multibody: {time_step: 0.001}
+estimator: !MultiAccelerometer {}
 sensors:
   noise: true
-  seed: 0
   bias_window: 1.0
-controller:
-  type: lqr
+controller: !Lqr
   period: 0.005
+brake:
+  kind: modelled
 jump:
-  enabled: true
-  brake:
-    kind: modelled
-  supervisor:
-    target_speed_rpm: 2400.0
-    spin_up_time: 3.0
-    start: 1.0
+  target_speed_rpm: 2400.0
+  spin_up_time: 3.0
+  start: 1.0
 initial:
   equilibrium: lying
+random_seed: 0
 duration: 10.0

@@ -7,11 +7,10 @@ description: "cubli_usp on its corner, feedback linearization + complementary fi
 robot: cubli_usp
 plant:
   pivot: ball
-  time_step: 0.001
-estimator: complementary
-sensors: {noise: true, seed: 0, bias_window: 1.0}
-controller:
-  type: feedback_linearization
+  multibody: {time_step: 0.001}
+estimator: !ComplementaryFilter {}
+sensors: {noise: true, bias_window: 1.0}
+controller: !FeedbackLinearization
   period: 0.005
   start: 1.0
   zeta: 0.7071067811865476
@@ -21,4 +20,5 @@ initial:
   equilibrium: corner
   tilt_deg: 10.0
   hold_until: 1.0
+random_seed: 0
 duration: 9.0

@@ -5,10 +5,9 @@ description: "cubli_usp on its corner, 0.2 N m for 0.2 s on the x and y motors (
 robot: cubli_usp
 plant:
   pivot: ball
-  time_step: 0.001
-estimator: true_state
-controller:
-  type: feedback_linearization
+  multibody: {time_step: 0.001}
+estimator: !TrueState {}
+controller: !FeedbackLinearization
   period: 0.005
 initial:
   equilibrium: corner

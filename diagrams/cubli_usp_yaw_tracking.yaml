@@ -4,10 +4,9 @@ description: "cubli_usp on its corner tracking a sinusoidal yaw reference (Exp. 
 robot: cubli_usp
 plant:
   pivot: ball
-  time_step: 0.001
-estimator: true_state
-controller:
-  type: feedback_linearization
+  multibody: {time_step: 0.001}
+estimator: !TrueState {}
+controller: !FeedbackLinearization
   period: 0.005
   yaw_amplitude_deg: 30.0
   yaw_frequency_hz: 0.2

@@ -1,7 +1,8 @@
-"""LQR balancing on an edge or a corner, designed from Drake's linearization (paper 001 VI).
+"""LQR design for balancing on an edge or a corner from Drake's linearization (paper 001
+VI).  The law that applies the gain is ``cubli_drake.laws.lqr``.
 
 Design (``design_lqr``):
-1. Drake's ``Linearize`` of the plant at the equilibrium (``cubli_drake.analysis``):
+1. Drake's ``Linearize`` of the plant at the equilibrium (``cubli_drake.model.linear``):
    the hinge for an edge, the ball pivot for the corner.
 2. Drop the states that no other state depends on and that a robot need not hold:
    the wheel angles and, on the corner, the yaw (paper 001 eq. 37: "the dynamics of the
@@ -23,20 +24,16 @@ from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
-import scipy.linalg
 from pydrake.systems.controllers import (
     DiscreteTimeLinearQuadraticRegulator,
     LinearQuadraticRegulator,
 )
 
-from ..analysis import controllable_basis, linearize
-from ..estimation import quat_to_rotation
-from ..plant import edge_axle_frame
-from ..robots import RobotSpec, load_robot
-from .base import (DEFAULT_PERIOD, FALL_LIMIT, DiscreteController, hinge_angle_and_rate,
-                   unit_quaternion, up_in_body)
+from ..laws.base import LawError
+from ..model.linear import controllable_basis, linearize, zoh
+from ..model.robot import RobotSpec
 
-from pydrake.math import RollPitchYaw, RotationMatrix
+DEFAULT_PERIOD = 0.005  # s; paper 000 section 5, T_d
 
 
 @dataclass
@@ -51,9 +48,9 @@ class LqrWeights:
         for name in ("max_tilt", "max_rate", "max_wheel_speed", "max_integral"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"lqr weights: {name} {v!r} must be positive")
+                raise LawError(f"lqr weights: {name} {v!r} must be positive")
         if not (math.isfinite(self.torque_scale) and self.torque_scale >= 0):
-            raise ValueError(f"lqr weights: torque_scale {self.torque_scale!r} must be >= 0")
+            raise LawError(f"lqr weights: torque_scale {self.torque_scale!r} must be >= 0")
 
 
 @dataclass
@@ -85,15 +82,6 @@ class LqrDesign:
         return np.linalg.eigvals(Ad - Bd @ self.K[:, idx])
 
 
-def zoh(A: np.ndarray, B: np.ndarray, T: float):
-    """Exact zero-order-hold discretization (matrix exponential of [[A, B], [0, 0]] T)."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = A, B
-    E = scipy.linalg.expm(M * T)
-    return E[:n, :n], E[:n, n:]
-
-
 def _state_kind(name: str, wheel_prefixes) -> str:
     if name.startswith("pivot_"):
         if name.endswith(("_q", "_qx", "_qy", "_qz")):
@@ -101,11 +89,11 @@ def _state_kind(name: str, wheel_prefixes) -> str:
         return "rate"
     if any(name.startswith(p) for p in wheel_prefixes):
         return "wheel_angle" if name.endswith("_q") else "wheel_speed"
-    raise ValueError(f"state {name!r}: LQR needs the hinge or ball pivot")
+    raise LawError(f"state {name!r}: LQR needs the hinge or ball pivot")
 
 
 def design_lqr(
-    robot: "str | RobotSpec",
+    spec: RobotSpec,
     pivot: str,
     equilibrium: str,
     period: float = 0.0,
@@ -113,13 +101,12 @@ def design_lqr(
     integrator: bool = False,
 ) -> LqrDesign:
     """LQR gain at an edge (hinge) or corner (ball) equilibrium; see the module docs."""
-    spec = load_robot(robot)
     if pivot not in ("hinge", "ball"):
-        raise ValueError(f"pivot: LQR is designed on 'hinge' or 'ball', got {pivot!r}")
+        raise LawError(f"pivot: LQR is designed on 'hinge' or 'ball', got {pivot!r}")
     weights = weights or LqrWeights()
     weights.validate()
     if not (math.isfinite(period) and period >= 0):
-        raise ValueError(f"period: {period!r} must be >= 0 (0 = continuous design)")
+        raise LawError(f"period: {period!r} must be >= 0 (0 = continuous design)")
     lin = linearize(spec, pivot, equilibrium, time_step=0.0)
     names = lin.state_names
     n = len(names)
@@ -156,116 +143,9 @@ def design_lqr(
                        x0=lin.x0, K=K, A=Aa, B=Ba, period=period, integrated=integrated,
                        kept=kept, controllable_dim=V.shape[1])
     # LinearQuadraticRegulator can return a non-stabilizing K when modes are
-    # uncontrollable (design.md): check on the controllable subsystem.
+    # uncontrollable: check on the controllable subsystem.
     ev = np.linalg.eigvals(Ac - Bc @ Kc) if period == 0 else np.abs(np.linalg.eigvals(Ad - Bd @ Kc))
     bad = np.any(ev.real >= 0) if period == 0 else np.any(ev >= 1.0)
     if bad:
         raise RuntimeError(f"LQR for {spec.name} {pivot} {equilibrium} does not stabilize: {ev}")
     return design
-
-
-def rpy_from_rotation(R: np.ndarray) -> np.ndarray:
-    """Drake's roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix, in
-    float math; equal to ``RollPitchYaw(RotationMatrix(R)).vector()`` away from pitch =
-    +-90 deg (tested), and free of its pybind11 round trips at every tick."""
-    return np.array([math.atan2(R[2, 1], R[2, 2]),
-                     math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0])),
-                     math.atan2(R[1, 0], R[0, 0])])
-
-
-class LqrController(DiscreteController):
-    """u = -K (x - x0) (and -K_i z for the tilt integrator), x built from the estimate.
-
-    Hinge designs use the tilt about the edge (yaw-free); corner designs use roll and
-    pitch of R_WB and the world-frame angular velocity, with the estimate's world yaw
-    aligned on the first sample to the design's (the estimators have no heading).
-    """
-
-    def __init__(self, design: LqrDesign, period: float = DEFAULT_PERIOD,
-                 torque_limit: Optional[float] = None, fall_limit: float = FALL_LIMIT, start: float = 0.0,
-                 gated: bool = False):
-        spec = load_robot(design.robot)
-        limit = torque_limit if torque_limit is not None else (spec.motor.torque_limit or math.inf)
-        super().__init__(spec.num_wheels, period, limit, fall_limit, start, gated)
-        self._d = design
-        nx = len(design.x0)
-        self._K_x = np.ascontiguousarray(design.K[:, :nx])
-        self._K_z = np.ascontiguousarray(design.K[:, nx:])
-        names = design.state_names
-        self._wheel_q = [names.index(f"{j}_q") for j in spec.wheel_joints]
-        self._wheel_w = [names.index(f"{j}_w") for j in spec.wheel_joints]
-        self._z = self.DeclareDiscreteState(len(design.integrated))
-        self._yaw = self.DeclareDiscreteState(2)  # [aligned?, offset]
-        if design.pivot == "hinge":
-            self._R_BM = edge_axle_frame(spec).rotation().matrix()
-            self._i_theta = names.index("pivot_hinge_q")
-            self._i_rate = names.index("pivot_hinge_w")
-        else:
-            self._i_rpy = [names.index(f"pivot_ball_q{a}") for a in "xyz"]
-            self._i_w = [names.index(f"pivot_ball_w{a}") for a in "xyz"]
-            self._yaw0 = float(design.x0[self._i_rpy[2]])
-            self._up0 = RotationMatrix(RollPitchYaw(design.x0[self._i_rpy])).matrix().T @ [0, 0, 1.0]
-
-    @property
-    def design(self) -> LqrDesign:
-        return self._d
-
-    def _yaw_offset(self, context, R_WB: np.ndarray) -> float:
-        y = context.get_discrete_state(self._yaw).value()
-        if y[0] > 0.5:
-            return float(y[1])
-        return self._yaw0 - math.atan2(R_WB[1, 0], R_WB[0, 0])
-
-    def state(self, context) -> np.ndarray:
-        """The full Drake state the design uses, from the input ports."""
-        return self.measure(context)[0]
-
-    def measure(self, context):
-        """(x, q, yaw offset): the design's state built from the ports, once per tick."""
-        x = self._d.x0.copy()
-        q = unit_quaternion(self.quaternion.Eval(context))
-        w_B = self.angular_velocity.Eval(context)
-        yaw = 0.0
-        if self._d.pivot == "hinge":
-            x[self._i_theta], x[self._i_rate] = hinge_angle_and_rate(q, w_B, self._R_BM)
-        else:
-            R = quat_to_rotation(q)
-            yaw = self._yaw_offset(context, R)
-            c, s = math.cos(yaw), math.sin(yaw)
-            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
-            x[self._i_rpy] = rpy_from_rotation(R)
-            x[self._i_w] = R @ w_B
-        x[self._wheel_q] = self.wheel_angle.Eval(context)
-        x[self._wheel_w] = self.wheel_speed.Eval(context)
-        return x, q, yaw
-
-    def tilt(self, context, m) -> float:
-        x, q, _ = m
-        if self._d.pivot == "hinge":
-            return float(x[self._i_theta] - self._d.x0[self._i_theta])
-        up = up_in_body(q)
-        return math.acos(max(-1.0, min(1.0, float(up @ self._up0))))
-
-    def control(self, context, m) -> np.ndarray:
-        dx = m[0] - self._d.x0
-        if self._d.pivot == "ball":  # yaw is not fed back; keep the angle difference small
-            dx[self._i_rpy[2]] = 0.0
-        if not self._d.integrated:
-            return -(self._K_x @ dx)
-        z = context.get_discrete_state(self._z).value()
-        return -(self._K_x @ dx) - self._K_z @ z
-
-    def reset_internal_state(self, context, discrete_state):
-        discrete_state.set_value(self._z, np.zeros(len(self._d.integrated)))
-        discrete_state.set_value(self._yaw, [0.0, 0.0])
-
-    def update_internal_state(self, context, discrete_state, m, torque):
-        x, _, yaw = m
-        if self._d.integrated:
-            z = context.get_discrete_state(self._z).value()
-            dz = np.array([x[i] - self._d.x0[i] for i in self._d.integrated])
-            discrete_state.set_value(self._z, z + self.period * dz)
-        if self._d.pivot == "ball":
-            y = context.get_discrete_state(self._yaw).value()
-            if y[0] < 0.5:
-                discrete_state.set_value(self._yaw, [1.0, yaw])

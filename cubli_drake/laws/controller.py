@@ -1,0 +1,150 @@
+"""What every controller law shares: its ports, the tick rule, saturation and the fall latch.
+
+A controller law ticks every ``period`` (5 ms by default, paper 000 section 5's T_d).  It
+reads the (estimated or true) state on the inputs ``quaternion`` (4, [w, x, y, z] of
+R_WB), ``angular_velocity`` (3, body frame), ``wheel_angle`` (n) and ``wheel_speed`` (n,
+relative to the body), computes wheel torques [N m], clips them to +-``torque_limit`` and
+holds them on ``torque`` until the next tick.  The tick rule, in this order:
+
+1. before ``start`` nothing happens (the output stays zero: an estimator's start-up);
+2. ``gated``: an ``enable`` input; below 0.5 the controller is off and reset;
+3. a sample with a NaN or infinity, or a zero quaternion, is not used: the torque is
+   zero for that tick and nothing latches (never send NaN to a motor);
+4. first-sample latches (a corner controller's reference yaw) are set;
+5. the fall latch (paper 000 section 4.2): once the tilt from the controller's reference
+   exceeds ``fall_limit`` (39 deg) the output is zero for good (``fallen`` = 1);
+6. the law's torque, zeroed if not finite, saturated, then its internal state advances.
+
+State: [torque (n), fallen (1), the law's internal state].
+"""
+
+import math
+from typing import List
+
+import numpy as np
+
+from ..model import scalar
+from .base import Law, check_positive, ports
+
+FALL_LIMIT = math.radians(39.0)  # paper 000 section 4.2 ("lying" beyond 39 deg)
+DEFAULT_PERIOD = 0.005  # s; paper 000 section 5, T_d
+STATE_INPUTS = ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed")
+
+
+def fall_latch(fallen: bool, tilt, limit: float) -> bool:
+    """The fall detector: True once |tilt| has exceeded ``limit``, and from then on."""
+    return fallen or abs(scalar.value(tilt)) > limit
+
+
+def saturate(tau, limit: float):
+    """Each torque clipped to +-limit [N m]."""
+    return np.minimum(np.maximum(tau, -limit), limit)
+
+
+class ControllerLaw(Law):
+    """Base class: subclasses implement ``initial_internal``, ``measure``, ``tilt``,
+    ``control`` and, if they have internal state, ``advance`` (and ``latch``)."""
+
+    def __init__(self, name: str, num_wheels: int, period: float = DEFAULT_PERIOD,
+                 torque_limit: float = math.inf, fall_limit: float = FALL_LIMIT,
+                 start: float = 0.0, gated: bool = False, tick_at_initialization: bool = False):
+        self.name = name
+        self.num_wheels = n = int(num_wheels)
+        self.period = check_positive(name, "period", period)
+        self.torque_limit = check_positive(name, "torque_limit", torque_limit, allow_inf=True)
+        self.fall_limit = check_positive(name, "fall_limit", fall_limit)
+        if self.fall_limit > math.pi:
+            raise ValueError(f"{name}: fall_limit: {fall_limit!r} must be in (0, pi] rad")
+        self.start = check_positive(name, "start", start, allow_zero=True)
+        self.gated = bool(gated)
+        # Corner controllers also tick at Drake's Initialize: the torque of the first
+        # plant step is then the one for the initial state.
+        self.initializes = bool(tick_at_initialization)
+        self.inputs = ports(("quaternion", 4), ("angular_velocity", 3), ("wheel_angle", n),
+                            ("wheel_speed", n), *((("enable", 1),) if gated else ()))
+        self.outputs = ports(("torque", n), ("fallen", 1), *self.extra_outputs())
+
+    # ------------------------------------------------------------ for subclasses
+    def extra_outputs(self):
+        """(name, size) of outputs beyond torque and fallen, computed by ``extra``."""
+        return ()
+
+    def extra(self, z, t):
+        return ()
+
+    def initial_internal(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def internal_names(self) -> List[str]:
+        return [f"z{i}" for i in range(len(self.initial_internal()))]
+
+    def measure(self, z, u, t):
+        """What the law needs from this tick's (valid) inputs; ``u["quaternion"]`` is
+        already of unit length."""
+        raise NotImplementedError
+
+    def latch(self, z, m, t):
+        """The internal state after the first-sample latches (default unchanged)."""
+        return z
+
+    def tilt(self, z, m, t):
+        """The tilt from the controller's reference [rad] (its magnitude is compared)."""
+        raise NotImplementedError
+
+    def control(self, z, m, t):
+        """The unsaturated wheel torques [N m]."""
+        raise NotImplementedError
+
+    def advance(self, z, m, tau, t):
+        """The internal state after a tick that output ``tau`` (clipped)."""
+        return z
+
+    def reset_internal(self, z):
+        """The internal state while a gated controller is off."""
+        return self.initial_internal()
+
+    # ------------------------------------------------------------------ the law
+    def initial_state(self) -> np.ndarray:
+        return np.concatenate([np.zeros(self.num_wheels + 1), self.initial_internal()])
+
+    def state_names(self) -> List[str]:
+        n = self.num_wheels
+        return ([f"{self.name}.torque_{i}" for i in range(n)] + [f"{self.name}.fallen"]
+                + [f"{self.name}.{s}" for s in self.internal_names()])
+
+    def internal_states(self) -> List[int]:
+        return []  # subclasses list their dynamic internal states (offset by n + 1)
+
+    def _pack(self, tau, fallen: float, z):
+        return np.concatenate([tau, [fallen], z])
+
+    def update(self, x, u, t):
+        n = self.num_wheels
+        if scalar.value(t) < self.start - 1e-12:
+            return x  # not started: output stays zero, internal state untouched
+        z = x[n + 1:]
+        if self.gated and scalar.value(u["enable"][0]) < 0.5:
+            return self._pack(np.zeros(n), 0.0, self.reset_internal(z))
+        q = u["quaternion"]
+        qq = q @ q
+        total = qq + np.sum(u["angular_velocity"]) + np.sum(u["wheel_angle"]) + np.sum(u["wheel_speed"])
+        if not (scalar.isfinite(total) and scalar.value(qq) > 1e-18):
+            return self._pack(np.zeros(n), x[n], z)  # a bad sample: hold still
+        u = dict(u)
+        u["quaternion"] = q / scalar.sqrt(qq)
+        m = self.measure(z, u, t)
+        z = self.latch(z, m, t)
+        if fall_latch(scalar.value(x[n]) > 0.5, self.tilt(z, m, t), self.fall_limit):
+            return self._pack(np.zeros(n), 1.0, z)
+        tau = self.control(z, m, t)
+        if not scalar.isfinite(np.sum(tau)):
+            tau = np.zeros(n)  # never send NaN to a motor
+        tau = saturate(tau, self.torque_limit)
+        return self._pack(tau, 0.0, self.advance(z, m, tau, t))
+
+    def initialize(self, x, u, t):
+        return self.update(x, u, t)
+
+    def output(self, x, u, t):
+        n = self.num_wheels
+        return (x[:n], x[n:n + 1]) + tuple(self.extra(x[n + 1:], t))

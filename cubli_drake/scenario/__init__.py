@@ -1,0 +1,1 @@
+"""Scenarios: the typed schema, the one builder, the one run function, the score."""

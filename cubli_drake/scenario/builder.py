@@ -1,0 +1,319 @@
+"""The one builder: a Scenario -> the station, the firmware laws, loggers, Meshcat.
+
+``build(scenario)`` resolves the robot once, computes the initial state, builds the
+station (``cubli_drake.station``) and wires the firmware outside it, in firmware order:
+
+    station samples -> [filters] -> estimator -> [wheel observer] -> controller
+        -> [jump supervisor | catch | excitation] -> station commands
+
+every law on one board per rate (``form="board"``, the default) or one LeafSystem per
+law (``form="laws"``); both give the same trajectory bit for bit.  Every experiment
+(simulate, the sweeps, sysid, the region of attraction, the benchmarks) builds through
+here and runs through ``cubli_drake.scenario.run``.
+
+Initialization lives here and in Drake's Initialize: the plant's default positions are
+the scenario's initial pose, the sensors take their first samples at Initialize, and
+``ScenarioDiagram.simulator()`` (what ``run`` uses) also applies the seed, the initial
+velocities and the SimulatorConfig.  A diagram run by hand needs
+``ScenarioDiagram.set_initial_state(context)`` after ``SetRandomContext`` only for the
+initial velocities.
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..control import config as kinds
+from ..control.factory import add_estimator, make_controller, torque_limit
+from ..laws.encoder import WheelSpeedObserver, coarse_wheel_speed
+from ..laws.excitation import TableExcitation
+from ..laws.supervisor import CatchSupervisor, JumpSupervisor
+from ..model import physics
+from ..model.plant import (
+    CubePlant,
+    build_cube_diagram,
+    edge_axle_frame,
+    equilibrium_pose,
+    mass_properties,
+    nearest_support,
+    set_equilibrium,
+)
+from ..model.robot import RobotSpec, load_robot
+from ..station.station import HandHold, Station, StationConfig, make_station
+from ..systems.wiring import Wiring, build_wiring
+from .schema import Scenario, ScenarioError
+
+STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "encoder.speed")
+# What every run logs (when the scenario has it); more with build(logs=...).
+DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
+                "attempts", "brake_engaged", "caught")
+OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
+                 "excitation")
+
+
+@dataclass
+class ScenarioDiagram:
+    """What ``build`` made: the Diagram, the station, the laws and the loggers."""
+
+    diagram: object
+    station: Station
+    scenario: Scenario
+    spec: RobotSpec
+    wiring: Wiring  # the firmware laws outside the station
+    initial_state: np.ndarray  # the plant's [q; v] at t = 0
+    loggers: Dict[str, object] = field(default_factory=dict)  # VectorLogSinks by signal
+    ports: Dict[str, object] = field(default_factory=dict)  # every firmware law output
+    controller: Optional[object] = None  # the controller law
+    estimator: Optional[object] = None  # the estimator law (None for the true state)
+    supervisor: Optional[object] = None  # the jump supervisor law
+
+    @property
+    def cube(self) -> CubePlant:
+        return self.station.cube
+
+    def set_initial_state(self, root_context) -> None:
+        """The scenario's initial plant state (after ``SetRandomContext``, which resets it)."""
+        plant = self.cube.plant
+        plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(root_context),
+                                        self.initial_state)
+
+    def simulator(self, initialize: bool = True) -> Simulator:
+        """A Simulator for the diagram with the scenario's SimulatorConfig, seed and
+        initial state; ``initialize``: also Drake's Initialize (the sensors' first
+        samples)."""
+        simulator = Simulator(self.diagram)
+        ApplySimulatorConfig(self.scenario.simulator_config, simulator)
+        context = simulator.get_mutable_context()
+        self.diagram.SetRandomContext(context, RandomGenerator(self.scenario.random_seed))
+        self.set_initial_state(context)
+        if initialize:
+            simulator.Initialize()
+        return simulator
+
+
+def resolve_robot(s: Scenario) -> RobotSpec:
+    """The scenario's robot, a path taken relative to the scenario's file."""
+    return load_robot(s.robot, relative_to=s.source or None)
+
+
+def initial_plant_state(cube: CubePlant, s: Scenario) -> np.ndarray:
+    """The scenario's initial state [q; v]: its equilibrium, tilted about world x by
+    ``initial.tilt_deg`` (on the free pivot about the support point it rests on), with its
+    angular velocity (world) and wheel speeds; or, on the free pivot with an
+    ``initial.orientation``, that pose at rest with its lowest point ``height`` up."""
+    plant = cube.plant
+    pc = plant.CreateDefaultContext()
+    ini = s.initial
+    set_equilibrium(cube, pc, ini.equilibrium)
+    tilt = math.radians(ini.tilt_deg)
+    w = np.asarray(ini.angular_velocity, float)
+    pivot = cube.config.pivot
+    if pivot == "hinge":
+        cube.pivot_joint.set_angle(pc, cube.pivot_joint.get_angle(pc) + tilt)
+        cube.pivot_joint.set_angular_rate(pc, float(w[0]))
+    elif ini.orientation:
+        q = np.asarray(ini.orientation, float)
+        R = RigidTransform(Quaternion(q / np.linalg.norm(q)), np.zeros(3))
+        plant.SetFreeBodyPose(pc, cube.body, R)
+        plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
+        lift = ini.height - physics.lowest_point_height(cube, pc)
+        plant.SetFreeBodyPose(pc, cube.body, RigidTransform(R.rotation(), [0.0, 0.0, lift]))
+    else:
+        X = equilibrium_pose(cube, ini.equilibrium)
+        R = RotationMatrix.MakeXRotation(tilt).multiply(X.rotation())
+        if pivot == "ball":
+            cube.pivot_joint.set_angles(pc, RollPitchYaw(R).vector())
+            cube.pivot_joint.set_angular_velocity(pc, w)
+        else:  # tilt about the support point the equilibrium rests on (world origin)
+            sp = nearest_support(cube, np.zeros(3))
+            c_W = X.multiply(sp.p_B)
+            p = c_W - R.multiply(sp.p_B)
+            plant.SetFreeBodyPose(pc, cube.body, RigidTransform(R, p))
+            # Turning about the support point c: v_Bo = w x (p_Bo - c).
+            plant.SetFreeBodySpatialVelocity(pc, cube.body, SpatialVelocity(w=w, v=np.cross(w, p - c_W)))
+    if len(ini.wheel_speed) > len(cube.wheel_joints):
+        raise ScenarioError(f"{s.source or s.name}: initial.wheel_speed: {ini.wheel_speed!r} has "
+                            f"{len(ini.wheel_speed)} speeds for {len(cube.wheel_joints)} wheels")
+    for joint, speed in zip(cube.wheel_joints, ini.wheel_speed):
+        joint.set_angular_rate(pc, float(speed))
+    return plant.GetPositionsAndVelocities(pc).copy()
+
+
+def _period(s: Scenario, spec: RobotSpec) -> float:
+    c = s.controller
+    return c.period if isinstance(c, kinds.ControllerCommon) else spec.controller_period
+
+
+def _brake_indices(spec: RobotSpec, indices: Sequence[int], where: str) -> List[int]:
+    if not spec.brakes:
+        raise ScenarioError(f"{where}: robot {spec.name!r} has no brake in its spec (brakes)")
+    out = list(indices) or list(range(len(spec.brakes)))
+    for i in out:
+        if not 0 <= i < len(spec.brakes):
+            raise ScenarioError(f"{where}: brake index {i!r} is not one of 0..{len(spec.brakes) - 1}")
+    return out
+
+
+def build(s: Scenario, meshcat=None, form: str = "board",
+          logs: Sequence[str] = DEFAULT_LOGS) -> ScenarioDiagram:
+    """The scenario's whole diagram (module docstring).  ``logs``: the signals logged at
+    ``log_period`` (those the scenario has, of ``DEFAULT_LOGS`` and ``OPTIONAL_LOGS``)."""
+    s.validate()
+    where = s.source or s.name or "scenario"
+    spec = resolve_robot(s)
+    _, scratch = build_cube_diagram(spec, s.plant)
+    x0 = initial_plant_state(scratch, s)
+    period = _period(s, spec)
+    c = s.controller
+    has_controller = not isinstance(c, kinds.NoController)
+    estimated = has_controller and not isinstance(s.estimator, kinds.TrueState)
+    station = make_station(spec, StationConfig(
+        plant=s.plant, motor=s.motor and has_controller, imus=estimated, imu_noise=s.sensors.noise,
+        encoders=estimated, brake=s.brake, disturbances=list(s.disturbances),
+        hold=HandHold(until=s.initial.hold_until), initial_state=x0, period=period), form=form)
+    cube = station.cube
+    cube.plant.SetDefaultPositions(x0[:cube.plant.num_positions()])
+    b = DiagramBuilder()
+    b.AddSystem(station.diagram)
+    sources = {name: station.GetOutputPort(name) for name in STATION_OUTPUTS if station.HasOutputPort(name)}
+    for imu in station.imu_names:
+        for kind in ("accel", "gyro"):
+            sources[f"{imu}.{kind}"] = station.GetOutputPort(f"{imu}.{kind}")
+
+    wiring = Wiring()
+    signals: Dict[str, str] = {}  # logged signal -> its source
+    controller = estimator = supervisor = None
+    command_src = None
+    if has_controller:
+        # The estimator, and the wheels' angles and speeds.
+        q_src, w_src = add_estimator(wiring, s.estimator, station, s.sensors.bias_window, period)
+        if estimated:
+            estimator = wiring.laws[-1]
+            wheel_angle, wheel_speed = "encoder.angle", "encoder.speed"
+            signals["estimated_quaternion"] = q_src
+            signals["estimated_angular_velocity"] = w_src
+        else:
+            wheel_angle, wheel_speed = "true_state.wheel_angle", "true_state.wheel_speed"
+        gated = s.jump is not None or s.catch is not None
+        wheel = 0
+        if s.jump is not None:
+            wheel = spec.wheel_joints.index(spec.brakes[0].wheel_joint) if spec.brakes else 0
+        controller = make_controller(c, cube, gated=gated, wheel=wheel)
+        if estimated and coarse_wheel_speed(spec.encoder):
+            axial = float(np.min(mass_properties(spec).wheel_axial))
+            friction = type(spec.wheel_friction)(viscous=spec.wheel_friction.viscous)
+            wiring.add(WheelSpeedObserver(spec.num_wheels, axial, controller.period, friction=friction),
+                       angle="encoder.angle", torque=f"{controller.name}.torque")
+            wheel_angle, wheel_speed = "wheel_speed_observer.angle", "wheel_speed_observer.speed"
+        signals["measured_wheel_speed"] = wheel_speed
+        inputs = dict(quaternion=q_src, angular_velocity=w_src, wheel_angle=wheel_angle,
+                      wheel_speed=wheel_speed)
+        if gated:
+            inputs["enable"] = ("jump_supervisor.balance_enable" if s.jump is not None
+                                else "catch_supervisor.balance_enable")
+        wiring.add(controller, **inputs)
+        signals["fallen"] = f"{controller.name}.fallen"
+        command_src = f"{controller.name}.torque"
+        if s.jump is not None:
+            b_idx = _brake_indices(spec, [0], f"{where}: jump")[0]
+            limit = torque_limit(c, cube)
+            supervisor = wiring.add(
+                JumpSupervisor(spec.num_wheels, wheel, edge_axle_frame(spec).rotation().matrix(), s.jump,
+                               c.period, limit, num_brakes=len(spec.brakes), brake=b_idx),
+                quaternion=q_src, angular_velocity=w_src, wheel_speed=wheel_speed,
+                balance_torque=command_src)
+            command_src = "jump_supervisor.command"
+            signals.update(mode="jump_supervisor.mode", attempts="jump_supervisor.attempts")
+        if s.catch is not None:
+            up = equilibrium_pose(cube, s.catch.equilibrium).rotation().matrix().T @ [0.0, 0.0, 1.0]
+            true_q = q_src
+            if estimated:
+                raise ScenarioError(f"{where}: catch: runs on the true state (estimator: !TrueState)")
+            wiring.add(CatchSupervisor(up, math.radians(s.catch.capture_deg), len(spec.brakes),
+                                       _brake_indices(spec, s.catch.brakes, f"{where}: catch"), c.period),
+                       quaternion=true_q)
+            signals["caught"] = "catch_supervisor.caught"
+        if s.excitation is not None:
+            e = s.excitation
+            wiring.add(TableExcitation(e.samples, e.dc, e.start, e.dc_start, spec.num_wheels, e.wheel,
+                                       e.gain, c.period), torque=command_src)
+            command_src = "excitation.command"
+            signals["excitation"] = "excitation.reference"
+    signals["command"] = command_src
+    ports = build_wiring(b, wiring, sources, form=form)
+
+    # The commands into the station.
+    cmd_in = station.GetInputPort("wheel_torque_command")
+    if command_src is not None:
+        b.Connect(ports[command_src], cmd_in)
+    else:
+        zero = b.AddSystem(ConstantVectorSource(np.zeros(cmd_in.size())))
+        zero.set_name("motors_off")
+        b.Connect(zero.get_output_port(), cmd_in)
+    if station.num_brakes:
+        brake_in = station.GetInputPort("brake_command")
+        if s.jump is not None:
+            b.Connect(ports["jump_supervisor.brake_command"], brake_in)
+        elif s.catch is not None:
+            b.Connect(ports["catch_supervisor.brake_command"], brake_in)
+        else:
+            on = np.zeros(station.num_brakes)
+            t0 = 0.0
+            if s.brake_test is not None:
+                on[_brake_indices(spec, s.brake_test.brakes, f"{where}: brake_test")] = 1.0
+                t0 = s.brake_test.start
+            if t0 > 0.0:  # off, then on from t0
+                traj = PiecewisePolynomial.ZeroOrderHold([0.0, t0, t0 + 1.0],
+                                                         np.column_stack([0.0 * on, on, on]))
+                cmd = b.AddSystem(TrajectorySource(traj, 0, True))
+            else:
+                cmd = b.AddSystem(ConstantVectorSource(on))
+            cmd.set_name("brake_schedule")
+            b.Connect(cmd.get_output_port(), brake_in)
+    elif s.brake_test is not None:
+        _brake_indices(spec, [], f"{where}: brake_test")
+
+    # Loggers.
+    out_ports = {"plant_state": station.GetOutputPort("plant_state"),
+                 "torque": station.GetOutputPort("wheel_torque")}
+    if station.HasOutputPort("motor_current"):
+        out_ports["motor_current"] = station.GetOutputPort("motor_current")
+    if station.num_brakes and (s.jump is not None or s.catch is not None or s.brake_test is not None):
+        out_ports["brake_engaged"] = station.GetOutputPort("brake_engaged")
+    for name, src in signals.items():
+        if src is not None:
+            out_ports[name] = ports[src] if src in ports else sources[src]
+    loggers = {}
+    for name in logs:
+        if name in out_ports:
+            loggers[name] = LogVectorOutput(out_ports[name], b, s.log_period)
+            loggers[name].set_name(f"log_{name}")
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        from ..viz.meshcat import MeshcatExtras
+
+        MeshcatVisualizer.AddToBuilder(b, station.GetOutputPort("query_object"), meshcat)
+        has_brake = "brake_engaged" in out_ports
+        extras = b.AddSystem(MeshcatExtras(meshcat, cube, with_estimate="estimated_quaternion" in out_ports,
+                                           with_brake=has_brake))
+        extras.set_name("meshcat_extras")
+        b.Connect(out_ports["plant_state"], extras.GetInputPort("plant_state"))
+        if "estimated_quaternion" in out_ports:
+            b.Connect(out_ports["estimated_quaternion"], extras.GetInputPort("estimated_quaternion"))
+        if has_brake:
+            b.Connect(out_ports["brake_engaged"], extras.GetInputPort("brake_engaged"))
+    diagram = b.Build()
+    diagram.set_name(s.name or "scenario")
+    return ScenarioDiagram(diagram, station, s, spec, wiring, x0, loggers, ports,
+                           controller=controller, estimator=estimator, supervisor=supervisor)

@@ -1,0 +1,52 @@
+"""The one run function: build a scenario, simulate it, log it, score it.
+
+``run(scenario)`` is what ``cubli-drake simulate`` and every experiment call; it returns a
+``SimulationResult`` (``cubli_drake.scenario.scoring``) whose ``summary()`` holds the
+JSON keys of the command line.
+"""
+
+import math
+import sys
+import time
+from .builder import DEFAULT_LOGS, ScenarioDiagram, build
+from .schema import Scenario
+from .scoring import SimulationResult, score
+
+
+def advance(sd: ScenarioDiagram, simulator, progress: bool = False, chunk: float = 1.0) -> None:
+    """Advance ``simulator`` to the scenario's duration, ``chunk`` seconds at a time,
+    printing the time reached to stderr with ``progress``."""
+    s = sd.scenario
+    steps = max(1, int(math.ceil(s.duration / chunk)))
+    context = simulator.get_context()
+    for k in range(1, steps + 1):
+        simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
+        if progress:
+            print(f"\r[simulate] {s.name}: t = {context.get_time():6.2f} / {s.duration:.2f} s",
+                  end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+
+
+def run(s: Scenario, meshcat=None, progress: bool = False, form: str = "board",
+        logs=DEFAULT_LOGS) -> SimulationResult:
+    """Build, initialize and run the scenario (``form``: ``board`` or ``laws``,
+    ``cubli_drake.systems``); ``progress`` prints to stderr; ``logs``: the signals logged
+    (``cubli_drake.scenario.builder``)."""
+    sd = build(s, meshcat, form=form, logs=logs)
+    return run_diagram(sd, meshcat=meshcat, progress=progress)
+
+
+def run_diagram(sd: ScenarioDiagram, meshcat=None, progress: bool = False) -> SimulationResult:
+    """Run a diagram ``build`` made, from its initial state, and score it."""
+    simulator = sd.simulator(initialize=False)
+    if meshcat is not None:
+        meshcat.StartRecording()
+    simulator.Initialize()
+    start = time.perf_counter()
+    advance(sd, simulator, progress)
+    wall = time.perf_counter() - start
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    return score(sd, simulator.get_context(), wall)

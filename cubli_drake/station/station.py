@@ -1,0 +1,421 @@
+"""The station: the robot's hardware as one Diagram with named ports.
+
+In the manner of the manipulation course's ``MakeHardwareStation``: everything that is
+the robot and its world (the MultibodyPlant and SceneGraph, the motors and drivers, the
+brake pads, the IMUs and encoders with their error models, the disturbances and the hand
+that holds it at the start) is inside; estimators, controllers and supervisors connect
+outside, to its ports:
+
+inputs
+    ``wheel_torque_command`` (n) [N m]: to the motor drivers (the plant's actuation
+    directly with ``motor: false``);
+    ``brake_command`` (one per brake in the spec; > 0.5 engages), when there are brakes.
+outputs
+    ``plant_state`` ([q; v]); ``wheel_torque`` (n, the torque on the wheel joints);
+    ``motor_current`` (n, A, where the motor model knows it); ``brake_engaged`` (per
+    brake); for each IMU ``<name>.accel``, ``<name>.gyro`` (its samples, sensor frame)
+    and ``<name>.bias`` (its true biases); ``imus.accel`` and ``imus.gyro`` (all IMUs
+    stacked); ``encoder.angle``, ``encoder.speed``; ``query_object`` (SceneGraph's, for
+    visualizers).
+
+The sensor error laws and the brake servos run as laws (``cubli_drake.laws``) on the
+station's own board, or one LeafSystem each (``form="laws"``).  Every force on the
+plant is Drake C++ (no Python runs at every plant step): the pads' torque, the
+disturbance windows and the hand.  Build it with ``make_station(spec, config)``.
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    SymbolicVectorSystem,
+    TrajectoryAffineSystem,
+    TrajectorySource,
+)
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..laws.brake import BrakeConfig, BrakeServo, lock_gain, pad_torque, slip_speed
+from ..laws.encoder import Encoder
+from ..laws.imu import ImuConfig, ImuErrors
+from ..model.plant import CubePlant, PlantConfig, add_cube_plant, mass_properties
+from ..model.robot import RobotSpec
+from ..systems.wiring import Wiring, build_wiring
+from .drive import make_motor
+from .sensors import add_ideal_imu, add_wheel_state_selector
+
+DISTURBANCE_TARGETS = ("body", "motors")
+
+
+class StationError(ValueError):
+    """The station cannot be built as configured; the message names the option."""
+
+
+@dataclass
+class Disturbance:
+    """A torque from ``start`` for ``duration`` seconds: on the body [N m, world frame]
+    (``applied_to: body``) or added on each wheel's motor [N m] (``applied_to: motors``,
+    as paper 003 Exp. 3 applies its disturbance "on the x and y motors")."""
+
+    start: float = 1.0
+    duration: float = 0.01
+    torque: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    applied_to: str = "body"
+
+
+@dataclass
+class HandHold:
+    """A hand holding the pivot joint at the initial pose until ``until`` seconds: a stiff
+    PD (natural frequency 50 rad/s, damping ratio 1 for a 0.02 kg m^2 body) on the pivot's
+    generalized coordinates."""
+
+    until: float = 0.0
+    stiffness: float = 50.0
+    damping: float = 2.0
+
+
+@dataclass
+class StationConfig:
+    """What the station holds besides the robot."""
+
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    motor: bool = True  # the motor and driver model (else the command is the actuation)
+    imus: bool = True  # the spec's IMUs with their error laws
+    imu_noise: bool = True  # MPU-6050 errors, or ideal sampled sensors
+    encoders: bool = True
+    brake: BrakeConfig = field(default_factory=BrakeConfig)
+    disturbances: List[Disturbance] = field(default_factory=list)
+    hold: HandHold = field(default_factory=HandHold)
+    # The plant state the hand holds (the run's initial state); required for a hold.
+    initial_state: Optional[np.ndarray] = None
+    period: float = 0.005  # the brake servos' tick [s] (the controller period)
+
+
+@dataclass
+class Station:
+    """What ``make_station`` built: the Diagram and handles to its parts."""
+
+    diagram: object
+    cube: CubePlant
+    config: StationConfig
+    wiring: Wiring  # the station's own laws (sensor errors, brake servos)
+    imu_names: List[str] = field(default_factory=list)
+    imu_poses: Dict[str, object] = field(default_factory=dict)  # name -> X_BS
+    brake_joints: List[str] = field(default_factory=list)
+    lock_gain: Optional[List[float]] = None  # the ideal pads' damping [N m s/rad]
+
+    def GetInputPort(self, name):
+        return self.diagram.GetInputPort(name)
+
+    def GetOutputPort(self, name):
+        return self.diagram.GetOutputPort(name)
+
+    def HasOutputPort(self, name) -> bool:
+        return self.diagram.HasOutputPort(name)
+
+    @property
+    def num_brakes(self) -> int:
+        return len(self.brake_joints)
+
+
+def _nonlinear(builder, name: str, inputs, outputs, continuous: bool):
+    """A C++ map y = f(u) from symbolic expressions.  A stateless SymbolicVectorSystem
+    aborts a diagram with continuous state (Drake asks it for time derivatives it has not
+    got); on a continuous plant it carries one dummy state whose derivative is zero."""
+    from pydrake.symbolic import Variable
+
+    if continuous:
+        d = Variable(f"{name}_dummy")
+        system = SymbolicVectorSystem(state=[d], input=inputs, dynamics=[0.0 * d], output=outputs)
+    else:
+        system = SymbolicVectorSystem(input=inputs, output=outputs)
+    system = builder.AddSystem(system)
+    system.set_name(name)
+    return system
+
+
+def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
+    """The disturbance windows as plant generalized forces from a C++ TrajectorySource (a
+    zero-order-hold piecewise polynomial).  ``body``: hinge, the component along the axle
+    (world x); ball, the joint's velocities are the world angular velocity, so the torque
+    is its generalized force; free, the floating body's first three velocities are the
+    world angular velocity, likewise.  ``motors``: the wheel gets +tau, the body -tau."""
+    nv = cube.plant.num_velocities()
+    pivot = cube.config.pivot
+    if pivot == "hinge":
+        rows, axes = [cube.pivot_joint.velocity_start()], np.array([[1.0, 0.0, 0.0]])
+    else:
+        s = (cube.pivot_joint.velocity_start() if pivot == "ball"
+             else cube.body.floating_velocities_start_in_v())
+        rows, axes = [s, s + 1, s + 2], np.eye(3)
+    wheel_v = [j.velocity_start() for j in cube.wheel_joints]
+
+    def force(d):
+        f = np.zeros(nv)
+        torque = np.asarray(d.torque, float)
+        if d.applied_to == "motors":
+            for v, tau in zip(wheel_v, torque):
+                f[v] += tau
+        else:
+            f[rows] += axes @ torque
+        return f
+
+    # Breakpoints at every window edge; the force on each interval is the sum of the
+    # windows covering it.
+    edges = sorted({0.0} | {d.start for d in windows} | {d.start + d.duration for d in windows})
+    values = []
+    for t0 in edges:
+        f = np.zeros(nv)
+        for d in windows:
+            if d.start <= t0 < d.start + d.duration:
+                f += force(d)
+        values.append(f)
+    times = edges + [edges[-1] + 1.0]
+    values.append(np.zeros(nv))
+    traj = PiecewisePolynomial.ZeroOrderHold(times, np.column_stack(values))
+    src = builder.AddSystem(TrajectorySource(traj, 0, True))  # holds the last value after
+    src.set_name("disturbance")
+    return src.get_output_port()
+
+
+def _hand_hold(builder, cube: CubePlant, hold: HandHold, x0: np.ndarray):
+    """The hand as C++ systems: f = -k_p (q - q0) - k_d v on the pivot's coordinates for
+    t < until, zero after: an Adder forms x - [q0; 0] and a TrajectoryAffineSystem applies
+    the gain D(t) (zero from ``until`` on)."""
+    plant = cube.plant
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    j = cube.pivot_joint
+    q_idx = list(range(j.position_start(), j.position_start() + j.num_positions()))
+    v_idx = list(range(j.velocity_start(), j.velocity_start() + j.num_velocities()))
+    offset = np.zeros(nq + nv)
+    offset[q_idx] = -np.asarray(x0, float)[q_idx]
+    const = builder.AddSystem(ConstantVectorSource(offset))
+    const.set_name("hand_hold_pose")
+    diff = builder.AddSystem(Adder(2, nq + nv))
+    diff.set_name("hand_hold_error")
+    builder.Connect(plant.get_state_output_port(), diff.get_input_port(0))
+    builder.Connect(const.get_output_port(), diff.get_input_port(1))
+    D = np.zeros((nv, nq + nv))
+    for qi, vi in zip(q_idx, v_idx):
+        D[vi, qi] = -hold.stiffness
+        D[vi, nq + vi] = -hold.damping
+    breaks = [0.0, hold.until, hold.until + 1.0]
+    Dt = PiecewisePolynomial.ZeroOrderHold(breaks, [D, np.zeros_like(D), np.zeros_like(D)])
+    y0 = PiecewisePolynomial(np.zeros((nv, 1)))
+    system = builder.AddSystem(TrajectoryAffineSystem(
+        PiecewisePolynomial(np.zeros((0, 0))), PiecewisePolynomial(np.zeros((0, nq + nv))),
+        PiecewisePolynomial(np.zeros((0, 1))), PiecewisePolynomial(np.zeros((nv, 0))),
+        Dt, y0, 0.0))
+    system.set_name("hand_hold")
+    builder.Connect(diff.get_output_port(), system.get_input_port())
+    return system.get_output_port()
+
+
+def _inverse_wheel_inertia(cube: CubePlant, joint) -> float:
+    """M^-1 at the wheel's velocity: the plant's inverse mass matrix (the wheel being
+    symmetric about its axis, it does not depend on the pose)."""
+    ctx = cube.plant.CreateDefaultContext()
+    M = cube.plant.CalcMassMatrix(ctx)
+    v = joint.velocity_start()
+    return float(np.linalg.inv(M)[v, v])
+
+
+def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: str = "board",
+                 name: str = "station") -> Station:
+    """The robot's station Diagram (module docstring)."""
+    if not isinstance(spec, RobotSpec):
+        raise TypeError(f"make_station: spec must be a RobotSpec (load_robot), got {spec!r}")
+    config = config or StationConfig()
+    b = DiagramBuilder()
+    cube = add_cube_plant(b, spec, config.plant)
+    plant = cube.plant
+    continuous = plant.time_step() == 0.0
+    n = len(cube.wheel_joints)
+    wiring = Wiring()
+    sources: Dict[str, object] = {}
+    station = Station(None, cube, config, wiring)
+
+    # Sensors: ideal IMUs and their error laws, one law per sampling rate.
+    mounts = spec.imus if config.imus else []
+    ideal = []
+    for mount in mounts:
+        rate = mount.rate
+        imu = add_ideal_imu(b, cube, mount, rate)
+        ideal.append(imu)
+        station.imu_names.append(mount.name)
+        station.imu_poses[mount.name] = imu.X_BS
+        sources[f"{mount.name}.accel_true"] = imu.accelerometer.get_measurement_output_port()
+        sources[f"{mount.name}.gyro_true"] = imu.gyroscope.get_measurement_output_port()
+    groups = {}
+    for k, mount in enumerate(mounts):
+        groups.setdefault(mount.rate, []).append(k)
+    imu_outputs = {}  # imu name -> (law name, index in its law)
+    for rate, members in groups.items():
+        configs = [ImuConfig(rate=rate) if config.imu_noise else ImuConfig.ideal(rate) for _ in members]
+        names = [mounts[k].name for k in members]
+        law_name = (f"{names[0]}_errors" if len(members) == 1
+                    else f"imu_errors_{int(rate) if float(rate).is_integer() else rate}hz")
+        law = ImuErrors(configs, names, name=law_name)
+        if len(members) == 1:
+            noise = f"{names[0]}.noise"
+            sources[noise] = ideal[members[0]].noise.get_output_port()
+        else:
+            mux = b.AddSystem(Multiplexer([12] * len(members)))
+            mux.set_name(f"{law_name}_noise")
+            for i, k in enumerate(members):
+                b.Connect(ideal[k].noise.get_output_port(), mux.get_input_port(i))
+            noise = f"{law_name}_noise"
+            sources[noise] = mux.get_output_port()
+        inputs = {"noise": noise}
+        for i, k in enumerate(members):
+            inputs[f"accel_true_{i}"] = f"{mounts[k].name}.accel_true"
+            inputs[f"gyro_true_{i}"] = f"{mounts[k].name}.gyro_true"
+            imu_outputs[mounts[k].name] = (law_name, i)
+        wiring.add(law, **inputs)
+
+    # Encoders.
+    if config.encoders and n:
+        sources["wheel_state"] = add_wheel_state_selector(b, cube)
+        from pydrake.common import RandomDistribution
+        from pydrake.systems.primitives import RandomSource
+
+        enc_noise = b.AddSystem(RandomSource(RandomDistribution.kGaussian, n, 1.0 / spec.encoder.rate))
+        enc_noise.set_name("wheel_encoder_noise")
+        sources["encoder_noise"] = enc_noise.get_output_port()
+        wiring.add(Encoder(n, spec.encoder, name="encoder"), wheel_state="wheel_state",
+                   noise="encoder_noise")
+
+    # Brakes: the servo laws, their command an exported input.
+    brakes = spec.brakes
+    forces = []
+    if brakes:
+        cfg = config.brake
+        cfg.validate("brake")
+        delays = [cfg.servo_delay or bs.servo_delay for bs in brakes]
+        holds = [cfg.hold_time or bs.hold_time for bs in brakes]
+        from pydrake.systems.primitives import PassThrough
+
+        command = b.AddSystem(PassThrough(len(brakes)))
+        command.set_name("brake_command")
+        b.ExportInput(command.get_input_port(), "brake_command")
+        sources["brake_command"] = command.get_output_port()
+        wiring.add(BrakeServo(delays, holds, config.period, name="brake"), command="brake_command")
+        station.brake_joints = [bs.wheel_joint for bs in brakes]
+
+    ports = build_wiring(b, wiring, sources, form=form, prefix=f"{name}_")
+
+    if brakes:
+        forces.append(_pad_torque_system(b, station, ports["brake.engaged"], continuous))
+        b.ExportOutput(ports["brake.engaged"], "brake_engaged")
+
+    # The drive: motor and driver, or the command straight to the actuation.
+    cmd_in = None
+    if config.motor and n:
+        motor = make_motor(b, cube)
+        cmd_in = motor.command
+        b.ExportOutput(motor.torque, "wheel_torque")
+        if motor.current is not None:
+            b.ExportOutput(motor.current, "motor_current")
+        b.ExportInput(cmd_in, "wheel_torque_command")
+    else:
+        from pydrake.systems.primitives import PassThrough
+
+        through = b.AddSystem(PassThrough(plant.num_actuators()))
+        through.set_name("wheel_torque_command")
+        b.Connect(through.get_output_port(), plant.get_actuation_input_port())
+        b.ExportInput(through.get_input_port(), "wheel_torque_command")
+        b.ExportOutput(through.get_output_port(), "wheel_torque")
+
+    # The environment: disturbances and the hand.
+    if config.disturbances:
+        forces.append(_disturbance_source(b, cube, config.disturbances))
+    if config.hold.until > 0:
+        if config.initial_state is None:
+            raise StationError("hand hold: StationConfig.initial_state (the pose it holds) is not set")
+        if cube.config.pivot == "free":
+            raise StationError("hand hold: needs the hinge or ball pivot (a joint to hold)")
+        forces.append(_hand_hold(b, cube, config.hold, config.initial_state))
+    if len(forces) == 1:
+        b.Connect(forces[0], plant.get_applied_generalized_force_input_port())
+    elif forces:
+        total = b.AddSystem(Adder(len(forces), plant.num_velocities()))
+        total.set_name("applied_forces")
+        for i, f in enumerate(forces):
+            b.Connect(f, total.get_input_port(i))
+        b.Connect(total.get_output_port(), plant.get_applied_generalized_force_input_port())
+
+    # Outputs.
+    b.ExportOutput(plant.get_state_output_port(), "plant_state")
+    b.ExportOutput(cube.scene_graph.get_query_output_port(), "query_object")
+    for imu_name, (law_name, i) in imu_outputs.items():
+        for kind in ("accel", "gyro", "bias"):
+            b.ExportOutput(ports[f"{law_name}.{kind}_{i}"], f"{imu_name}.{kind}")
+    if mounts:
+        if len(groups) == 1:
+            law_name = next(iter(imu_outputs.values()))[0]
+            for kind in ("accel", "gyro"):
+                b.ExportOutput(ports[f"{law_name}.{kind}"], f"imus.{kind}")
+        else:  # IMUs at different rates: stack them with Multiplexers
+            for kind in ("accel", "gyro"):
+                mux = b.AddSystem(Multiplexer([3] * len(mounts)))
+                mux.set_name(f"imus_{kind}")
+                for k, m in enumerate(mounts):
+                    law_name, i = imu_outputs[m.name]
+                    b.Connect(ports[f"{law_name}.{kind}_{i}"], mux.get_input_port(k))
+                b.ExportOutput(mux.get_output_port(), f"imus.{kind}")
+    if config.encoders and n:
+        b.ExportOutput(ports["encoder.angle"], "encoder.angle")
+        b.ExportOutput(ports["encoder.speed"], "encoder.speed")
+    diagram = b.Build()
+    diagram.set_name(name)
+    station.diagram = diagram
+    return station
+
+
+def _pad_torque_system(b, station: Station, engaged_port, continuous: bool):
+    """The pads' torque on their wheels as plant generalized forces (nv), from the
+    engaged flags and the plant state: the modelled friction or the ideal lock
+    (``cubli_drake.laws.brake``)."""
+    from pydrake.symbolic import Variable, tanh
+
+    cube, cfg = station.cube, station.config.brake
+    plant, spec = cube.plant, cube.robot
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    nb = len(spec.brakes)
+    joints = [plant.GetJointByName(bs.wheel_joint, cube.model) for bs in spec.brakes]
+    pick = np.zeros((nb, nq + nv))
+    for i, j in enumerate(joints):
+        pick[i, nq + j.velocity_start()] = 1.0
+    speed = b.AddSystem(MatrixGain(pick))
+    speed.set_name("brake_wheel_speed")
+    b.Connect(plant.get_state_output_port(), speed.get_input_port())
+    mux = b.AddSystem(Multiplexer([nb, nb]))
+    mux.set_name("brake_inputs")
+    b.Connect(engaged_port, mux.get_input_port(0))
+    b.Connect(speed.get_output_port(), mux.get_input_port(1))
+    on = [Variable(f"engaged_{i}") for i in range(nb)]
+    w = [Variable(f"w_{i}") for i in range(nb)]
+    out = [0.0 * on[0]] * nv
+    axial = mass_properties(spec).wheel_axial
+    gains = []
+    for i, (bs, j) in enumerate(zip(spec.brakes, joints)):
+        if cfg.kind == "ideal":
+            g = lock_gain(plant.time_step(), _inverse_wheel_inertia(cube, j))
+            gains.append(g)
+            out[j.velocity_start()] = -g * on[i] * w[i]
+        else:
+            T_b = cfg.friction_torque or bs.friction_torque
+            k = spec.wheel_joints.index(bs.wheel_joint)
+            ws = slip_speed(cfg.slip_speed, T_b, plant.time_step(), float(axial[k]))
+            out[j.velocity_start()] = pad_torque(on[i], w[i], T_b, ws, tanh)
+    if gains:
+        station.lock_gain = gains
+    friction = _nonlinear(b, "brake_friction", on + w, out, continuous)
+    b.Connect(mux.get_output_port(), friction.get_input_port())
+    return friction.get_output_port()
