@@ -254,11 +254,14 @@ class EulerPd(CornerAttitude):
 
     def euler_error(self, q, w, ref: Reference):
         """(roll, pitch, yaw) of R_RB and their time derivatives."""
-        T = AutoDiffXd if scalar.is_autodiff(np.asarray(q)) else float
+        ad = scalar.is_autodiff(np.asarray(q)) or scalar.is_autodiff(np.asarray(w))
+        T = AutoDiffXd if ad else float
         R_WB = quat_to_rotation(unit_quaternion(q))
         R_RB = quat_to_rotation(ref.q).T @ R_WB
-        rpy = RollPitchYaw_[T](RotationMatrix_[T](R_RB))
         w_RB_R = R_RB @ w - ref.w
+        if ad:  # Drake's AutoDiffXd functions take arrays of AutoDiffXd only
+            R_RB, w_RB_R = scalar.to_autodiff(R_RB), scalar.to_autodiff(w_RB_R)
+        rpy = RollPitchYaw_[T](RotationMatrix_[T](R_RB))
         return rpy.vector(), np.asarray(rpy.CalcRpyDtFromAngularVelocityInParent(w_RB_R))
 
     def commanded_acceleration(self, q, w, th_w, w_w, ref: Reference):

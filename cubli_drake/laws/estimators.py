@@ -315,7 +315,9 @@ class TrueState(Law):
 
     def rotation(self, s):
         """R_WB (a Drake RotationMatrix of the state's scalar type)."""
-        T = AutoDiffXd if scalar.is_autodiff(s) else float
+        T = float
+        if scalar.is_autodiff(s):
+            T, s = AutoDiffXd, scalar.to_autodiff(s)
         if self.pivot == "free":
             return RotationMatrix_[T](Quaternion_[T](s[self.pq:self.pq + 4]))
         if self.pivot == "hinge":
@@ -329,4 +331,6 @@ class TrueState(Law):
             w_W = np.array([s[self.pv], 0.0, 0.0])
         else:
             w_W = s[self.pv:self.pv + 3]
+        if scalar.is_autodiff(s):
+            w_W = scalar.to_autodiff(w_W)
         return R.ToQuaternion().wxyz(), R.inverse().multiply(w_W), s[self.wq], s[self.wv]

@@ -20,7 +20,7 @@ from pydrake.autodiffutils import AutoDiffXd
 
 __all__ = [
     "AutoDiffXd", "is_autodiff", "value", "values", "sqrt", "atan2", "sin", "cos", "acos",
-    "tanh", "copysign", "isfinite", "all_finite", "floor", "round_half_even", "zeros_like",
+    "tanh", "copysign", "isfinite", "all_finite", "floor", "round_half_even", "to_autodiff", "zeros_like",
     "vector",
 ]
 
@@ -111,6 +111,15 @@ def round_half_even(a):
         return np.array([AutoDiffXd(float(np.round(value(v)))) for v in a.ravel()],
                         dtype=object).reshape(a.shape)
     return np.round(a)
+
+
+def to_autodiff(a) -> np.ndarray:
+    """An array whose every entry is an AutoDiffXd (floats get zero derivatives).  Drake's
+    functions on AutoDiffXd arrays need this: a plain float inside a dtype=object array
+    handed to them is undefined behaviour."""
+    a = np.asarray(a, dtype=object)
+    return np.array([v if isinstance(v, AutoDiffXd) else AutoDiffXd(float(v)) for v in a.ravel()],
+                    dtype=object).reshape(a.shape)
 
 
 def zeros_like(a, n: int = None):

@@ -58,7 +58,8 @@ STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "e
 DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
                 "attempts", "brake_engaged", "caught")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
-                 "excitation")
+                 "excitation", "controller_quaternion", "controller_angular_velocity",
+                 "gyro_bias_estimate", "invalid_count", "imu_bias")
 
 
 @dataclass
@@ -149,6 +150,22 @@ def initial_plant_state(cube: CubePlant, s: Scenario) -> np.ndarray:
     return plant.GetPositionsAndVelocities(pc).copy()
 
 
+def controller_wheel(s: Scenario, spec: RobotSpec) -> int:
+    """The wheel an edge controller drives: the jump's braked wheel, else the first."""
+    if s.jump is not None and spec.brakes:
+        return spec.wheel_joints.index(spec.brakes[0].wheel_joint)
+    return 0
+
+
+def scenario_controller(s: Scenario, cube: CubePlant, gated: Optional[bool] = None):
+    """The scenario's controller law, as ``build`` wires it (``gated`` by a supervisor's
+    hand-over in a jump or a catch, unless given); None for ``!NoController``.  The
+    closed-loop analysis linearizes this same law."""
+    if gated is None:
+        gated = s.jump is not None or s.catch is not None
+    return make_controller(s.controller, cube, gated=gated, wheel=controller_wheel(s, cube.robot))
+
+
 def _period(s: Scenario, spec: RobotSpec) -> float:
     c = s.controller
     return c.period if isinstance(c, kinds.ControllerCommon) else spec.controller_period
@@ -176,11 +193,12 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     period = _period(s, spec)
     c = s.controller
     has_controller = not isinstance(c, kinds.NoController)
-    estimated = has_controller and not isinstance(s.estimator, kinds.TrueState)
+    estimated = not isinstance(s.estimator, kinds.TrueState)
     station = make_station(spec, StationConfig(
         plant=s.plant, motor=s.motor and has_controller, imus=estimated, imu_noise=s.sensors.noise,
         encoders=estimated, brake=s.brake, disturbances=list(s.disturbances),
-        hold=HandHold(until=s.initial.hold_until), initial_state=x0, period=period), form=form)
+        hold=HandHold(until=s.initial.hold_until), rocking=s.rocking, initial_state=x0,
+        period=period), form=form)
     cube = station.cube
     cube.plant.SetDefaultPositions(x0[:cube.plant.num_positions()])
     b = DiagramBuilder()
@@ -194,21 +212,23 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     signals: Dict[str, str] = {}  # logged signal -> its source
     controller = estimator = supervisor = None
     command_src = None
-    if has_controller:
+    if has_controller or estimated:
         # The estimator, and the wheels' angles and speeds.
         q_src, w_src = add_estimator(wiring, s.estimator, station, s.sensors.bias_window, period)
+        signals["controller_quaternion"], signals["controller_angular_velocity"] = q_src, w_src
         if estimated:
             estimator = wiring.laws[-1]
             wheel_angle, wheel_speed = "encoder.angle", "encoder.speed"
             signals["estimated_quaternion"] = q_src
             signals["estimated_angular_velocity"] = w_src
+            signals["gyro_bias_estimate"] = f"{estimator.name}.gyro_bias"
+            signals["invalid_count"] = f"{estimator.name}.invalid_count"
         else:
             wheel_angle, wheel_speed = "true_state.wheel_angle", "true_state.wheel_speed"
+    if has_controller:
         gated = s.jump is not None or s.catch is not None
-        wheel = 0
-        if s.jump is not None:
-            wheel = spec.wheel_joints.index(spec.brakes[0].wheel_joint) if spec.brakes else 0
-        controller = make_controller(c, cube, gated=gated, wheel=wheel)
+        controller = scenario_controller(s, cube)
+        wheel = controller_wheel(s, spec)
         if estimated and coarse_wheel_speed(spec.encoder):
             axial = float(np.min(mass_properties(spec).wheel_axial))
             friction = type(spec.wheel_friction)(viscous=spec.wheel_friction.viscous)
@@ -288,6 +308,14 @@ def build(s: Scenario, meshcat=None, form: str = "board",
                  "torque": station.GetOutputPort("wheel_torque")}
     if station.HasOutputPort("motor_current"):
         out_ports["motor_current"] = station.GetOutputPort("motor_current")
+    if station.imu_names and "imu_bias" in logs:  # every IMU's true biases, stacked
+        from pydrake.systems.primitives import Multiplexer
+
+        mux = b.AddSystem(Multiplexer([6] * len(station.imu_names)))
+        mux.set_name("imu_biases")
+        for k, imu in enumerate(station.imu_names):
+            b.Connect(station.GetOutputPort(f"{imu}.bias"), mux.get_input_port(k))
+        out_ports["imu_bias"] = mux.get_output_port()
     if station.num_brakes and (s.jump is not None or s.catch is not None or s.brake_test is not None):
         out_ports["brake_engaged"] = station.GetOutputPort("brake_engaged")
     for name, src in signals.items():

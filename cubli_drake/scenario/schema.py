@@ -32,7 +32,7 @@ from ..laws.brake import BrakeConfig
 from ..laws.supervisor import JumpConfig
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from ..model.robot import ROBOT_IDS
-from ..station.station import DISTURBANCE_TARGETS, Disturbance
+from ..station.station import DISTURBANCE_TARGETS, Disturbance, HingeRocking
 
 
 class ScenarioError(ValueError):
@@ -115,6 +115,7 @@ class Scenario:
     brake_test: Optional[BrakeTest] = None
     catch: Optional[Catch] = None
     excitation: Optional[Excitation] = None
+    rocking: Optional[HingeRocking] = None  # a prescribed hinge motion (estimator tests)
     initial: InitialState = field(default_factory=InitialState)
     log_period: float = 0.005  # s
     balance_tolerance_deg: float = 0.5  # "balanced": within this of the equilibrium
@@ -215,6 +216,8 @@ def validate(s: Scenario) -> None:
             raise _bad(where, "catch.equilibrium", s.catch.equilibrium, EQUILIBRIA[pivot])
         if not (0 < s.catch.capture_deg < 180):
             raise ScenarioError(f"{where}: catch.capture_deg: {s.catch.capture_deg!r} must be in (0, 180)")
+    if s.rocking is not None and (pivot != "hinge" or not isinstance(c, kinds.NoController)):
+        raise ScenarioError(f"{where}: rocking: needs the hinge pivot and no controller (!NoController)")
     if sum(x is not None for x in (s.jump, s.brake_test, s.catch)) > 1:
         raise ScenarioError(f"{where}: jump, brake_test and catch each command the brakes: give one")
     h = s.initial.hold_until

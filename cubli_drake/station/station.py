@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
@@ -81,6 +81,56 @@ class HandHold:
 
 
 @dataclass
+class HingeRocking:
+    """A prescribed motion on the hinge: a generalized force that makes it follow
+    theta(t) = A sin(2 pi f (t - start)) about upright (zero before ``start``), to test
+    estimators under fast motion."""
+
+    amplitude_deg: float = 20.0
+    frequency_hz: float = 2.0
+    omega: float = 60.0  # rad/s, natural frequency of the tracking (damping ratio 1)
+    start: float = 0.0
+
+
+class HingeRocker(LeafSystem):
+    """``HingeRocking``'s force: tau = I (theta_ref'' + k_d e' + k_p e) - tau_gravity on the
+    hinge, I the robot's moment about the axle (the plant's mass properties), the plant's
+    own gravity generalized force cancelled.  Output ``generalized_force`` (nv).  A
+    Python system read at every plant step: for experiments, not for the default diagram."""
+
+    def __init__(self, cube: CubePlant, rocking: HingeRocking):
+        super().__init__()
+        plant = cube.plant
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self._plant = plant
+        self._scratch = plant.CreateDefaultContext()
+        self._state = self.DeclareVectorInputPort("state", nq + nv)
+        j = cube.pivot_joint
+        self._nq, self._nv, self._qi, self._vi = nq, nv, j.position_start(), j.velocity_start()
+        self._I = float(mass_properties(cube.robot).I_O[0, 0])
+        self._A = math.radians(rocking.amplitude_deg)
+        self._w = 2 * math.pi * rocking.frequency_hz
+        self._kp, self._kd = rocking.omega ** 2, 2 * rocking.omega
+        self._start = rocking.start
+        self.DeclareVectorOutputPort("generalized_force", nv, self._calc)
+
+    def _calc(self, context, out):
+        x = self._state.Eval(context)
+        t = context.get_time() - self._start
+        on = 1.0 if t >= 0.0 else 0.0  # held at zero before the start
+        ref = on * self._A * math.sin(self._w * t)
+        ref_d = on * self._A * self._w * math.cos(self._w * t)
+        ref_dd = -on * self._A * self._w ** 2 * math.sin(self._w * t)
+        e = ref - x[self._qi]
+        e_d = ref_d - x[self._nq + self._vi]
+        self._plant.SetPositions(self._scratch, x[: self._nq])
+        gravity = self._plant.CalcGravityGeneralizedForces(self._scratch)
+        tau = np.zeros(self._nv)
+        tau[self._vi] = self._I * (ref_dd + self._kd * e_d + self._kp * e) - gravity[self._vi]
+        out.SetFromVector(tau)
+
+
+@dataclass
 class StationConfig:
     """What the station holds besides the robot."""
 
@@ -92,6 +142,7 @@ class StationConfig:
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     disturbances: List[Disturbance] = field(default_factory=list)
     hold: HandHold = field(default_factory=HandHold)
+    rocking: Optional[HingeRocking] = None  # a prescribed hinge motion (experiments)
     # The plant state the hand holds (the run's initial state); required for a hold.
     initial_state: Optional[np.ndarray] = None
     period: float = 0.005  # the brake servos' tick [s] (the controller period)
@@ -341,6 +392,13 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
         if cube.config.pivot == "free":
             raise StationError("hand hold: needs the hinge or ball pivot (a joint to hold)")
         forces.append(_hand_hold(b, cube, config.hold, config.initial_state))
+    if config.rocking is not None:
+        if cube.config.pivot != "hinge":
+            raise StationError("rocking: needs the hinge pivot")
+        rocker = b.AddSystem(HingeRocker(cube, config.rocking))
+        rocker.set_name("hinge_rocker")
+        b.Connect(plant.get_state_output_port(), rocker.get_input_port())
+        forces.append(rocker.get_output_port())
     if len(forces) == 1:
         b.Connect(forces[0], plant.get_applied_generalized_force_input_port())
     elif forces:

@@ -43,14 +43,17 @@ Sampled-data loop (``discrete_eigenvalues``), the loop that actually runs
     over 1 s at h = 1 ms).
 
 Controller linearization
-    Central finite differences of one tick (``EvalUniquePeriodicDiscreteUpdate``) with
-    respect to the plant state, mapped to the controller's input ports exactly as the
-    simulation's ``TrueState`` does (quaternion of R_WB from the pivot coordinates, body
-    angular velocity R_WB^T w_W, wheel angles and speeds), and to the controller's internal
-    state.  Steps: ``fd_step`` times max(1, |value|).  The controller first ticks once at
-    the equilibrium so that what it latches on its first sample (the LQR's and the feedback
+    The scenario's own controller law (``cubli_drake.scenario.builder.scenario_controller``,
+    the object the simulation runs), differentiated by AutoDiffXd through one tick
+    (``Law.update``): its torque and its next internal state with respect to the plant
+    state, mapped to the controller's inputs by the true-state law
+    (``cubli_drake.laws.estimators.TrueState``, itself differentiated), and to the law's
+    internal states (``Law.internal_states``).  The controller first ticks twice at the
+    equilibrium so that what it latches on its first sample (the LQR's and the feedback
     linearization's yaw offset, the PID's "primed" flag) is set, and the linearization is
-    taken around that context.  Latched values are parameters, not states.
+    taken around that state.  Latched values are parameters, not states.  No finite
+    differences: a sign(w) friction compensation has zero slope, as in the "turning"
+    convention below.
 
 Estimators, sensor noise, encoder quantization and the wheel-speed observer are not part
 of this analysis: the controller is fed the true state.  Saturations are inactive at the
@@ -131,7 +134,7 @@ Margins (per loop: one per wheel channel; ``margins`` of the sampled-data loop,
 
 Usage::
 
-    from cubli_drake.closed_loop import closed_loop_analysis
+    from cubli_drake.analysis.closed_loop import closed_loop_analysis
     result = closed_loop_analysis("diagrams/cube1d_edge_lqr.yaml")
     result.stable, result.summary()["margins"]
 """
@@ -149,31 +152,28 @@ import scipy.linalg
 import scipy.optimize
 from pydrake.systems.framework import DiagramBuilder
 
-from .analysis import AnalysisError, _state_names, controllable_basis, linearize
-from .control.lqr import LqrController, zoh
-from .control.pid import ParallelPid
-from .plant import GRAVITY, PlantConfig, add_cube_plant, build_cube_diagram
-from .robots import load_robot
-from .scenario import Scenario, load_scenario
-from .true_state import TrueState
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+
+from ..laws.estimators import TrueState
+from ..model.linear import controllable_basis, linearize, state_names, zoh
+from ..model.plant import GRAVITY, PlantConfig, add_cube_plant, build_cube_diagram
+from ..model import scalar
+from ..scenario.builder import resolve_robot, scenario_controller
+from ..scenario.schema import Scenario, load_scenario
+from .linear import AnalysisError
 
 # Modes within this of s = 0 [1/s] (|z - 1| <= ZERO_TOL * T) are "at the origin"; strictly
 # stable means Re s < -ZERO_TOL (|z| < 1 - ZERO_TOL * T).
 ZERO_TOL = 1e-6
 # Non-minimal modes this close to s = 0 [1/s] are tested together (``_verdict``).
 CLUSTER_TOL = 1e-4
-# Rank tolerance of the Kalman decomposition of the closed loop.  The controller's
-# Jacobian comes from finite differences (relative errors ~1e-10), looser than the
-# open-loop test's 1e-10; genuine couplings are > 1e-6 relative here.
+# Rank tolerance of the Kalman decomposition of the closed loop (genuine couplings are
+# > 1e-6 relative here).
 DECOMPOSITION_RTOL = 1e-8
-FD_STEP = 1e-6
-# Finite-difference entries below this fraction of their row's largest are round-off.
-JACOBIAN_CLEAN = 1e-9
 FREQUENCY_POINTS = 3000
 COULOMB_MODES = ("turning", "band")
 DISCRETIZATIONS = ("zoh", "drake")
 
-INPUT_PORTS = ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed")
 
 MEANINGS = {
     "conserved": ("uncontrollable: no wheel torque changes w^T x (left_vector), a conserved "
@@ -279,7 +279,7 @@ class ClosedLoopResult:
     continuous_margins: List[LoopMargins]
     motor: Dict[str, list] = field(default_factory=dict)
     note: str = ""
-    controller: object = None  # the controller system analysed (not in the summary)
+    controller: object = None  # the controller law analysed (not in the summary)
 
     @property
     def state_names(self) -> List[str]:
@@ -373,14 +373,13 @@ def closed_loop_analysis(
     delay: Optional[float] = None,
     coulomb: str = "turning",
     discretization: str = "zoh",
-    fd_step: float = FD_STEP,
     frequency_points: int = FREQUENCY_POINTS,
 ) -> ClosedLoopResult:
     """Linearize the scenario's closed loop (continuous and sampled-data), decide
     stability and compute per-channel margins; see the module docstring.
 
-    ``controller``: a controller system to analyse instead of the scenario's (same ports,
-    e.g. with modified gains).  ``delay``: when a tick's torque starts acting after the
+    ``controller``: a controller law to analyse instead of the scenario's (same inputs,
+    e.g. with modified gains; ``cubli_drake.laws``).  ``delay``: when a tick's torque starts acting after the
     state it was computed from [s], in [0, T); None = the simulation's (module docstring:
     0 with the default sampled output ports or a continuous plant, else plant.time_step).
     ``coulomb``: how the wheels' Coulomb friction is linearized (module docstring):
@@ -397,13 +396,11 @@ def closed_loop_analysis(
         raise ValueError(f"discretization: {discretization!r} is not one of {', '.join(DISCRETIZATIONS)}")
     s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     where = s.source or s.name or "scenario"
-    if s.controller.type == "none" and controller is None:
-        raise AnalysisError(f"{where}: controller.type: 'none' has no closed loop to analyse")
-    if not (math.isfinite(fd_step) and 0 < fd_step < 1e-2):
-        raise ValueError(f"fd_step: {fd_step!r} must be in (0, 0.01)")
+    if s.controller.kind == "none" and controller is None:
+        raise AnalysisError(f"{where}: controller: !NoController has no closed loop to analyse")
     if int(frequency_points) < 100:
         raise ValueError(f"frequency_points: {frequency_points!r} must be >= 100")
-    spec = load_robot(s.robot)
+    spec = resolve_robot(s)
     notes = ["the controller is fed the true state: estimators, the wheel-speed observer, "
              "sensor noise, encoder quantization and saturations are not part of this "
              "linear analysis"]
@@ -417,10 +414,8 @@ def closed_loop_analysis(
                      "the loop is analysed about the regulation point (reference held at "
                      "its initial value)")
     if controller is None:
-        from .diagram import _controller  # lazy: diagram imports every subsystem
-
         _, ccube = build_cube_diagram(spec, copy.deepcopy(s.plant))
-        controller = _controller(s_ctrl, ccube)
+        controller = scenario_controller(s_ctrl, ccube, gated=False)
     period = float(getattr(controller, "period"))
     if not (math.isfinite(period) and period > 0):
         raise AnalysisError(f"{where}: controller.period: {period!r} must be > 0")
@@ -429,10 +424,10 @@ def closed_loop_analysis(
     if s.plant.gravity != GRAVITY:
         notes.append(f"plant.gravity {s.plant.gravity} differs from the linear model's {GRAVITY}")
     lin = linearize(spec, pivot, equilibrium, time_step=0.0, joint_damping=s.plant.joint_damping)
-    _, mcube = build_cube_diagram(spec, PlantConfig(pivot=pivot, time_step=0.0,
-                                                    joint_damping=s.plant.joint_damping))
+    _, mcube = build_cube_diagram(spec, PlantConfig.of(pivot, time_step=0.0,
+                                                       joint_damping=s.plant.joint_damping))
     n = lin.state_dim
-    if _state_names(mcube) != lin.state_names:
+    if state_names(mcube) != lin.state_names:
         raise AnalysisError(f"{where}: the plant's state order differs from the linearization's")
     nq = mcube.plant.num_positions()
     nw = len(mcube.wheel_joints)
@@ -454,9 +449,8 @@ def closed_loop_analysis(
     B = lin.B @ P @ Dc
 
     # The controller's tick map.
-    tick = _TickMap(controller, mcube, lin.x0, where,
-                    coulomb=spec.wheel_friction.coulomb if compensates else 0.0)
-    Du, Dz, Fx, Fz = tick.jacobians(fd_step)
+    tick = _TickMap(controller, mcube, lin.x0, where)
+    Du, Dz, Fx, Fz = tick.jacobians()
     nz = Dz.shape[1]
     nu = Du.shape[0]
     if nu != nw:
@@ -477,7 +471,7 @@ def closed_loop_analysis(
     if delay is None:
         # The simulation's timing (module docstring): a discrete plant with sampled output
         # ports steps before the tick reads it (no delay); without, at the same time (h).
-        d = h if (h > 0 and not s.plant.use_sampled_output_ports) else 0.0
+        d = h if (h > 0 and not s.plant.multibody.use_sampled_output_ports) else 0.0
     else:
         d = float(delay)
     if not (math.isfinite(d) and 0.0 <= d < T):
@@ -523,7 +517,7 @@ def closed_loop_analysis(
     if not stable_d:
         notes.append("the sampled-data loop is unstable: its margins are not defined (None); "
                      "the crossover frequencies are still listed")
-    if h > 0 and s.plant.use_sampled_output_ports and delay is None:
+    if h > 0 and s.plant.multibody.use_sampled_output_ports and delay is None:
         notes.append(f"sampled-data loop: the discrete plant's step at a tick runs before the "
                      f"tick, which reads the state {h * 1e3:g} ms later and whose torque acts "
                      f"from then on for one period of {T * 1e3:g} ms: no delay after the sample")
@@ -532,7 +526,7 @@ def closed_loop_analysis(
                      f"after its sample, held for one period of {T * 1e3:g} ms")
     return ClosedLoopResult(
         scenario=s.name, robot=spec.name, pivot=pivot, equilibrium=equilibrium,
-        controller_type=s.controller.type, period=T, delay=d,
+        controller_type=s.controller.kind, period=T, delay=d,
         plant_state_names=list(names), internal_state_names=internal,
         channel_names=tick.channel_names, A=A, B=B, Du=Du, Dz=Dz, Fx=Fx, Fz=Fz,
         A_closed=A_cl, Phi_closed=Phi_cl, Phi_open=Phi_open, Gamma_open=Gam, C_open=C_d,
@@ -579,11 +573,10 @@ def _drake_steps(spec, pivot, equilibrium, s, lin, P, Dc, Dw, S, T, d, where):
 def _linear_pivot(s: Scenario, where: str, notes: List[str]):
     """The pivot and equilibrium of the linear model."""
     pivot = s.plant.pivot
-    jump = getattr(s, "jump", None)
-    jumping = jump is not None and getattr(jump, "enabled", False)
-    # Where a jump ends (as cubli_drake.simulate scores it): upright on the hinge, on the
-    # edge on the ground.
-    eq = ("edge" if pivot == "free" else "upright") if jumping else s.initial.equilibrium
+    jumping = s.jump is not None
+    # Where a jump ends (as the scoring does): upright on the hinge, on the edge on the
+    # ground.
+    eq = s.target_equilibrium()
     if jumping:
         notes.append(f"jump scenario: the balance controller is analysed at the {eq} "
                      "equilibrium it catches the robot at (the supervisor passes its torque "
@@ -605,39 +598,30 @@ def _linear_pivot(s: Scenario, where: str, notes: List[str]):
 
 
 def _motor_map(s: Scenario, spec, pivot: str, mcube, coulomb: str, notes: List[str]):
-    """(P, Dc, Dw, info): plant actuation = P (Dc command + Dw wheel speed)."""
+    """(P, Dc, Dw, info): plant actuation = P (Dc command + Dw wheel speed), the motor
+    model differentiated by Drake's AutoDiffXd at zero command and zero wheel speed."""
     nw = len(mcube.wheel_joints)
     nu = mcube.plant.num_actuators()
     if not s.motor:
         notes.append("motor: false, the command drives the plant's actuation directly")
         return np.eye(nu, nw), np.eye(nw), np.zeros((nw, nw)), {"model": "none"}
-    from .control.motor import actuation_map, make_motor
+    from ..station.drive import actuation_map, make_motor
 
     b = DiagramBuilder()
-    cube = add_cube_plant(b, spec, PlantConfig(pivot=pivot, time_step=0.0,
-                                               joint_damping=s.plant.joint_damping))
+    cube = add_cube_plant(b, spec, PlantConfig.of(pivot, time_step=0.0,
+                                                 joint_damping=s.plant.joint_damping))
     motor = make_motor(b, cube, connect=False)
     system = motor.system
     if system.num_continuous_states() or system.num_discrete_state_groups():
         raise AnalysisError(f"robot {spec.name!r}: a motor model with internal states "
                             "(inductance) is not supported by the closed-loop analysis")
-    ctx = system.CreateDefaultContext()
-    cmd_port, speed_port = system.GetInputPort("command"), system.GetInputPort("wheel_speed")
-    out = system.GetOutputPort("torque")
-
-    def torque(c, w):
-        cmd_port.FixValue(ctx, c)
-        speed_port.FixValue(ctx, w)
-        return np.array(out.Eval(ctx))
-
-    zero = np.zeros(nw)
-    step = 1e-7  # N m and rad/s; far inside the Coulomb band (0.1 rad/s)
-    Dc = np.column_stack([(torque(zero + step * e, zero) - torque(zero - step * e, zero)) / (2 * step)
-                          for e in np.eye(nw)])
-    Dw = np.column_stack([(torque(zero, zero + step * e) - torque(zero, zero - step * e)) / (2 * step)
-                          for e in np.eye(nw)])
-    Dc[np.abs(Dc) < 1e-9] = 0.0
-    Dw[np.abs(Dw) < 1e-12] = 0.0
+    ad = system.ToAutoDiffXd()
+    ctx = ad.CreateDefaultContext()
+    seed = InitializeAutoDiff(np.zeros(2 * nw)).reshape(-1)
+    ad.GetInputPort("command").FixValue(ctx, seed[:nw])
+    ad.GetInputPort("wheel_speed").FixValue(ctx, seed[nw:])
+    J = ExtractGradient(ad.GetOutputPort("torque").Eval(ctx))
+    Dc, Dw = J[:, :nw], J[:, nw:]
     info = {"model": motor.model, "driver": motor.driver,
             "torque_per_command": np.diag(Dc).tolist(),
             "torque_per_wheel_speed": np.diag(Dw).tolist()}
@@ -666,135 +650,76 @@ def _motor_map(s: Scenario, spec, pivot: str, mcube, coulomb: str, notes: List[s
 
 class _TickMap:
     """One controller tick as a function (plant state deviation, internal state) ->
-    (torque, next internal state), around the latched context at the equilibrium."""
+    (torque, next internal state), around the latched state at the equilibrium, fed by
+    the true-state law on the analysis plant."""
 
-    def __init__(self, controller, mcube, x0: np.ndarray, where: str, coulomb: float = 0.0):
-        self.c = controller
+    def __init__(self, law, mcube, x0: np.ndarray, where: str):
+        self.law = law
         self.where = where
         self.x0 = np.asarray(x0, float)
-        self.coulomb = float(coulomb)
-        plant = mcube.plant
-        self.truth = TrueState(mcube)
-        self.truth_ctx = self.truth.CreateDefaultContext()
-        nq = plant.num_positions()
-        self.wheel_v = [nq + j.velocity_start() for j in mcube.wheel_joints]
+        self.truth = TrueState.of(mcube, period=law.period)
         self.channel_names = [j.name() for j in mcube.wheel_joints]
-        self.ctx = controller.CreateDefaultContext()
-        start = float(getattr(controller, "start", 0.0))  # ticks before it do nothing
-        self.ctx.SetTime(max(0.0, start))
-        if controller.HasInputPort("enable"):
-            controller.GetInputPort("enable").FixValue(self.ctx, [1.0])
-        for name in INPUT_PORTS:
-            if not controller.HasInputPort(name):
-                raise AnalysisError(f"{where}: the controller has no input port {name!r}")
-        self.torque_group, self.internal, self.internal_names = _state_layout(controller, where)
+        needed = {"quaternion", "angular_velocity", "wheel_angle", "wheel_speed"}
+        have = {p.name for p in law.inputs}
+        if not needed <= have:
+            raise AnalysisError(f"{where}: the controller has no inputs {sorted(needed - have)}")
+        self.t = max(0.0, float(getattr(law, "start", 0.0)))  # ticks before it do nothing
+        self.internal = list(law.internal_states())
+        names = law.state_names()
+        self.internal_names = [names[i].split(".", 1)[-1] for i in self.internal]
+        self.n_torque = law.outputs[law.output_index("torque")].size
         # The latch: tick twice at the equilibrium and keep the result.
+        z = law.initial_state()
         for _ in range(2):
-            self._fix_inputs(self.x0)
-            nxt = controller.EvalUniquePeriodicDiscreteUpdate(self.ctx)
-            self.ctx.SetDiscreteState(nxt)
-        self.base = [np.array(self.ctx.get_discrete_state(g).value())
-                     for g in range(self.ctx.num_discrete_state_groups())]
-        self.z0 = np.array([self.base[g][i] for g, i in self.internal])
-        u0, _ = self.evaluate(self.x0, self.z0)
-        limit = float(getattr(controller, "_limit", getattr(controller, "torque_limit", 1.0)))
+            z = law.update(z, self._inputs(self.x0), self.t)
+        self.z0 = np.asarray(z, float)
+        u0 = self.z0[:self.n_torque]
+        limit = float(getattr(law, "torque_limit", 1.0))
         scale = limit if math.isfinite(limit) else 1.0
         if not np.all(np.abs(u0) <= 1e-9 * max(scale, 1.0)):
             raise AnalysisError(
                 f"{where}: the controller commands {u0.tolist()} N m at the equilibrium; the "
                 "closed loop has no equilibrium there (check controller references, e.g. "
-                "pid.theta_ref)")
-        fallen = controller.GetOutputPort("fallen") if controller.HasOutputPort("fallen") else None
-        if fallen is not None and fallen.Eval(self.ctx)[0] > 0.5:
-            raise AnalysisError(f"{where}: the controller reports 'fallen' at the equilibrium")
+                "gains.theta_ref)")
+        if "fallen" in [p.name for p in law.outputs]:
+            fallen = law.output(self.z0, {}, self.t)[law.output_index("fallen")]
+            if scalar.value(fallen[0]) > 0.5:
+                raise AnalysisError(f"{where}: the controller reports 'fallen' at the equilibrium")
 
-    def _fix_inputs(self, x: np.ndarray) -> None:
-        self.truth.get_input_port().FixValue(self.truth_ctx, x)
-        for name in INPUT_PORTS:
-            value = self.truth.GetOutputPort(name).Eval(self.truth_ctx)
-            self.c.GetInputPort(name).FixValue(self.ctx, value)
+    def _inputs(self, x):
+        q, w, wa, ws = self.truth.output(None, {"plant_state": x}, self.t)
+        u = {"quaternion": q, "angular_velocity": w, "wheel_angle": wa, "wheel_speed": ws}
+        if any(p.name == "enable" for p in self.law.inputs):
+            u["enable"] = np.ones(1)
+        return u
 
-    def evaluate(self, x: np.ndarray, z: np.ndarray):
-        for g, v in enumerate(self.base):
-            self.ctx.get_mutable_discrete_state(g).SetFromVector(v)
-        for (g, i), value in zip(self.internal, z):
-            self.ctx.get_mutable_discrete_state(g).SetAtIndex(i, value)
-        self._fix_inputs(x)
-        nxt = self.c.EvalUniquePeriodicDiscreteUpdate(self.ctx)
-        u = np.array(nxt.get_vector(self.torque_group).value())
-        if self.coulomb > 0:  # the sign(w) tau_c compensation: modelled as cancelled
-            u = u - np.sign(x[self.wheel_v]) * self.coulomb
-        z_next = np.array([nxt.get_vector(g).value()[i] for g, i in self.internal])
-        return u, z_next
-
-    def jacobians(self, step: float):
-        x0, z0 = self.x0, self.z0
-        n, nz = len(x0), len(z0)
-        cols_u, cols_z = [], []
-        for k in range(n + nz):
-            x_p, x_m, z_p, z_m = x0.copy(), x0.copy(), z0.copy(), z0.copy()
-            if k < n:
-                hk = step * max(1.0, abs(x0[k]))
-                x_p[k] += hk
-                x_m[k] -= hk
-            else:
-                hk = step * max(1.0, abs(z0[k - n]))
-                z_p[k - n] += hk
-                z_m[k - n] -= hk
-            up, zp = self.evaluate(x_p, z_p)
-            um, zm = self.evaluate(x_m, z_m)
-            cols_u.append((up - um) / (2 * hk))
-            cols_z.append((zp - zm) / (2 * hk))
-        J_u = _clean(np.column_stack(cols_u))
-        J_z = _clean(np.column_stack(cols_z)) if nz else np.zeros((0, n))
-        # Restore the latched context.
-        self.evaluate(x0, z0)
+    def jacobians(self):
+        """(Du, Dz, Fx, Fz): torque = Du x + Dz z, z[k+1] = Fx x + Fz z, by AutoDiffXd."""
+        n, nz = len(self.x0), len(self.internal)
+        v = InitializeAutoDiff(np.concatenate([self.x0, self.z0[self.internal]])).reshape(-1)
+        x = v[:n]
+        z = np.array([AutoDiffXd(float(c)) for c in self.z0], dtype=object)
+        for k, i in enumerate(self.internal):
+            z[i] = v[n + k]
+        nxt = self.law.update(z, self._inputs(x), self.t)
+        torque = np.array([c if isinstance(c, AutoDiffXd) else AutoDiffXd(float(c))
+                           for c in nxt[:self.n_torque]], dtype=object)
+        J_u = _gradient(torque, n + nz)
+        J_z = _gradient(nxt[self.internal], n + nz) if nz else np.zeros((0, n))
         return J_u[:, :n], J_u[:, n:], J_z[:, :n], J_z[:, n:]
 
 
-def _clean(J: np.ndarray) -> np.ndarray:
-    """Zero the finite-difference round-off (entries below JACOBIAN_CLEAN of their row)."""
-    J = J.copy()
-    for r in range(J.shape[0]):
-        m = np.max(np.abs(J[r])) if J.shape[1] else 0.0
-        J[r, np.abs(J[r]) < JACOBIAN_CLEAN * m] = 0.0
-    return J
-
-
-def _state_layout(controller, where: str):
-    """(torque group, [(group, index)] of the internal dynamic states, their names).
-
-    Latched values (the PID's 'primed' flag, the yaw offsets, the fall flag) are
-    parameters of the linearization, not states."""
-    from .control.base import DiscreteController
-    from .control.feedback_linearization import CornerAttitudeController
-
-    if isinstance(controller, ParallelPid):
-        g = controller._mem
-        names = ["pid_sum_angle_error", "pid_sum_wheel_error", "pid_prev_angle_error",
-                 "pid_prev_wheel_error"]
-        return controller._torque, [(g, i) for i in range(4)], names
-    if isinstance(controller, LqrController):
-        d = controller.design
-        g = controller._z
-        return controller._torque, [(g, i) for i in range(len(d.integrated))], \
-            [f"lqr_integral_{d.state_names[i]}" for i in d.integrated]
-    if isinstance(controller, CornerAttitudeController):
-        return controller._torque_index, [], []
-    if isinstance(controller, DiscreteController):
-        # Unknown subclass: every group but the torque and the fall flag is a state.
-        skip = {int(controller._torque), int(controller._fallen)}
-        ctx = controller.CreateDefaultContext()
-        internal, names = [], []
-        for g in range(ctx.num_discrete_state_groups()):
-            if g in skip:
-                continue
-            for i in range(ctx.get_discrete_state(g).size()):
-                internal.append((g, i))
-                names.append(f"controller_xd{g}[{i}]")
-        return controller._torque, internal, names
-    raise AnalysisError(f"{where}: controller {type(controller).__name__} is not a "
-                        "DiscreteController or CornerAttitudeController")
+def _gradient(values, size: int) -> np.ndarray:
+    """The rows d value / d variables of AutoDiffXd (or float: zero) values."""
+    rows = []
+    for c in values:
+        if isinstance(c, AutoDiffXd) and c.derivatives().size:
+            d = np.zeros(size)
+            d[:c.derivatives().size] = c.derivatives()
+            rows.append(d)
+        else:
+            rows.append(np.zeros(size))
+    return np.array(rows).reshape(len(rows), size)
 
 
 # ------------------------------------------------------------------------- the verdict
@@ -992,11 +917,11 @@ def _loop_margins(M_cl, Bu, Cu, i: int, name: str, kind: str, T: float,
 
 
 def shipped_controller_scenarios() -> List[Path]:
-    """The shipped scenario files (diagrams/*.yaml) whose controller is not 'none'."""
-    from .scenario import diagrams_dir
+    """The shipped scenario files (diagrams/*.yaml) that have a controller."""
+    from ..scenario.schema import diagrams_dir
 
     out = []
     for p in sorted(diagrams_dir().glob("*.yaml")):
-        if load_scenario(p).controller.type != "none":
+        if load_scenario(p).controller.kind != "none":
             out.append(p)
     return out
