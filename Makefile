@@ -19,11 +19,15 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# One BLAS thread per test worker: the workers already fill the cores, and BLAS threads
+# on top of them make small matrix products much slower under contention.
+THREADS := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest -q -n $(JOBS) $(PYTEST_ARGS)
+	$(THREADS) $(VENV)/bin/python -m pytest -q -n $(JOBS) $(PYTEST_ARGS)
 
 test-fast: $(STAMP)
-	$(VENV)/bin/python -m pytest -q -n $(JOBS) -m "not slow" $(PYTEST_ARGS)
+	$(THREADS) $(VENV)/bin/python -m pytest -q -n $(JOBS) -m "not slow" $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(VENV)/bin/cubli-drake demo

@@ -3,6 +3,8 @@
 Every script prints a table by default and one JSON object on stdout with ``--json``
 (progress goes to stderr either way).  Nothing here asserts a time: benchmarks print
 figures, the targets of issue #8 are compared in ``run.py`` and printed as pass/miss.
+Every scenario is built by the one builder and run by the one run function
+(``cubli_drake.scenario.builder.build``, ``cubli_drake.scenario.run.run``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence
 
@@ -189,6 +192,10 @@ def _jsonable(x):
 
 # --------------------------------------------------------------------------- scenarios
 
+# The two ways the builder realizes the firmware laws (cubli_drake.systems): one Board
+# LeafSystem per rate (the default) or one LeafSystem per law.
+FORMS = ("board", "laws")
+
 
 def scenario_paths(only: Optional[List[str]] = None) -> List[Path]:
     """The shipped scenario files, sorted; ``only`` keeps names containing any of the words."""
@@ -198,23 +205,25 @@ def scenario_paths(only: Optional[List[str]] = None) -> List[Path]:
     return paths
 
 
-def load(path_or_name: str):
-    """A scenario by file path or by the stem of a shipped file."""
-    from cubli_drake.scenario import load_scenario
+def load(path_or_name: str, overrides: Sequence[str] = ()):
+    """A scenario by file path or by the stem of a shipped file (``load_scenario``, with
+    its ``key.path=value`` overrides)."""
+    from cubli_drake.scenario.schema import load_scenario
 
     p = Path(path_or_name)
     if not p.exists():
         p = DIAGRAMS / (path_or_name if path_or_name.endswith(".yaml") else path_or_name + ".yaml")
-    return load_scenario(p)
+    return load_scenario(p, overrides=overrides)
 
 
 # Benchmark-only variants of shipped scenarios for the targets of issue #8 that no shipped
-# file covers yet.  name -> (base file stem, changes, why)
+# file covers.  name -> (base file stem, overrides in the order they apply (each is
+# validated as it applies: the hold goes before the free pivot), why)
 SYNTHESIZED = {
     "cubli_usp_corner_fl_free": (
         "cubli_usp_corner_fl",
-        {"plant.pivot": "free", "duration": 10.0, "initial.hold_until": 0.0,
-         "estimator": "true_state", "controller.start": 0.0},
+        ["initial.hold_until=0.0", "plant.pivot=free", "estimator=!TrueState {}",
+         "controller.start=0.0", "duration=10.0"],
         "issue #8 target 'cubli_usp corner balance on free contact, 10 s': "
         "cubli_usp_corner_fl.yaml on plant.pivot = free for 10 s; no hand hold (the free "
         "pivot has none), so no estimator start-up window either: true state, controller "
@@ -224,18 +233,49 @@ SYNTHESIZED = {
 
 
 def synthesized_scenario(name: str):
-    base, changes, _ = SYNTHESIZED[name]
-    s = load(base)
-    for key, value in changes.items():
-        if key in ("initial.hold_until", "controller.start") and not hasattr(
-                getattr(s, key.split(".")[0]), key.split(".")[1]):
-            continue
-        obj = s
-        *parents, attr = key.split(".")
-        for p in parents:
-            obj = getattr(obj, p)
-        setattr(obj, attr, value)
+    base, overrides, _ = SYNTHESIZED[name]
+    s = load(base, overrides)
     s.name = name
-    s.source = f"{base}.yaml + {changes}"
-    s.validate()
+    s.source = str(DIAGRAMS / f"{base}.yaml")  # the robot resolves relative to it
     return s
+
+
+def scenario(name: str):
+    """A shipped scenario or a benchmark-only variant, by name (or a file path)."""
+    return synthesized_scenario(name) if name in SYNTHESIZED else load(name)
+
+
+def leaf_systems(diagram, prefix: str = "") -> List[tuple]:
+    """(path name, system) of every leaf system in ``diagram``, sub-diagrams walked."""
+    from pydrake.systems.framework import Diagram
+
+    out = []
+    for sub in diagram.GetSystems():
+        if isinstance(sub, Diagram):
+            out += leaf_systems(sub, prefix + sub.get_name() + "/")
+        else:
+            out.append((prefix + sub.get_name(), sub))
+    return out
+
+
+def plant_steps(s) -> Optional[float]:
+    """Plant steps in the scenario's duration (None for a continuous plant)."""
+    h = s.plant.time_step
+    return s.duration / h if h > 0 else None
+
+
+def timed_run(s, form: str = "board", logs=None) -> Dict[str, object]:
+    """One ``cubli_drake.scenario.run.run(s, form=form)`` on a copy of ``s``: its
+    ``wall_time_s`` (only the simulator's advance), the build + initialize + score time
+    around it, the process CPU / wall fraction, the result."""
+    import copy
+
+    from cubli_drake.scenario.run import run
+
+    kwargs = {} if logs is None else {"logs": logs}
+    t0, c0 = time.perf_counter(), time.process_time()
+    result = run(copy.deepcopy(s), form=form, **kwargs)
+    total = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    return {"wall_s": result.wall_time_s, "build_and_score_s": total - result.wall_time_s,
+            "cpu_fraction": cpu / total if total > 0 else None, "result": result}

@@ -3,17 +3,21 @@
 For each shipped scenario, at the operating point its balance controller works at (the
 scenario's pivot and equilibrium; a jump's target, ``upright`` on the hinge and ``edge``
 on the ground; the free pivot's rigid equivalent, hinge for an edge and ball for a
-corner, as ``cubli_drake.closed_loop`` does):
+corner, as ``cubli_drake.analysis.closed_loop`` does):
 
-- ``linearize``: ``cubli_drake.analysis.linearize(robot, pivot, equilibrium)`` (Drake's
-  ``Linearize`` of a freshly built plant);
-- ``controllability``: the Krylov rank, the PBH uncontrollable modes and the eigenvalues
-  of that model;
+- ``load_robot``: ``cubli_drake.scenario.builder.resolve_robot(scenario)`` (the robot spec
+  every step below takes);
+- ``linearize``: ``cubli_drake.analysis.linear.linearize(spec, pivot, equilibrium)``
+  (Drake's ``Linearize`` of a freshly built plant);
+- ``controllability``: the Krylov rank, the PBH uncontrollable modes
+  (``analysis.linear.uncontrollable_modes``) and the eigenvalues of that model;
 - ``lqr_design``: ``cubli_drake.control.lqr.design_lqr`` at the design point the
   simulation uses (ball/corner for a corner, hinge/upright otherwise), with the
-  scenario's period, weights and integrator; it linearizes again inside;
-- ``closed_loop``: ``cubli_drake.closed_loop.closed_loop_analysis(scenario)`` when that
-  module exists (it is imported only if present) and the scenario has a controller.
+  scenario's period, weights and integrator (an LQR controller's; the defaults for the
+  other kinds); it linearizes again inside;
+- ``closed_loop``: ``cubli_drake.analysis.closed_loop.closed_loop_analysis(scenario)``
+  when the scenario has a controller (it builds the scenario's own controller law and
+  differentiates it).
 
 ``total_s`` is their sum.  On the free pivot, ``linearize_free_contact_s`` is the extra
 linearization on the compliant ground contact itself (it first solves for the static
@@ -38,14 +42,14 @@ from typing import Callable, Dict, List, Optional, Tuple
 import _common as C
 
 RIGID = {"edge": ("hinge", "upright"), "corner": ("ball", "corner")}
+STEPS = ("load_robot", "linearize", "controllability", "lqr_design", "closed_loop")
 
 
 def operating_point(s) -> Tuple[Tuple[str, str], Optional[Tuple[str, str]], List[str]]:
     """((pivot, equilibrium) of the rigid linear model, (free, eq) or None, notes)."""
     notes = []
     pivot, eq = s.plant.pivot, s.initial.equilibrium
-    jump = getattr(s, "jump", None)
-    if jump is not None and getattr(jump, "enabled", False):
+    if s.jump is not None:
         eq = "upright" if pivot == "hinge" else "edge"
         notes.append(f"jump: analysed at the target {eq!r}")
     if pivot == "hinge" and eq == "lying":
@@ -72,27 +76,38 @@ def _timed(fn: Callable):
     return time.perf_counter() - t0, value
 
 
+def _lqr_options(s, spec):
+    """(period, weights, integrator) of the LQR design the scenario's controller implies."""
+    from cubli_drake.control import config as kinds
+
+    c = s.controller
+    period = c.period if isinstance(c, kinds.ControllerCommon) else spec.controller_period
+    if getattr(c, "continuous", False):
+        period = 0.0
+    return period, getattr(c, "weights", None), bool(getattr(c, "integrator", False))
+
+
 def analyse_once(s, closed_loop) -> Dict[str, object]:
-    from cubli_drake.analysis import linearize
+    from cubli_drake.analysis.linear import linearize, uncontrollable_modes
     from cubli_drake.control.lqr import design_lqr
+    from cubli_drake.scenario.builder import resolve_robot
 
     (pivot, eq), free, _ = operating_point(s)
     t = {}
-    t["linearize"], lin = _timed(lambda: linearize(s.robot, pivot, eq))
+    t["load_robot"], spec = _timed(lambda: resolve_robot(s))
+    t["linearize"], lin = _timed(lambda: linearize(spec, pivot, eq))
 
     def controllability():
-        return (lin.controllability_rank(), lin.uncontrollable_modes(), lin.eigenvalues())
+        return (lin.controllability_rank(), uncontrollable_modes(lin), lin.eigenvalues())
 
     t["controllability"], (rank, modes, _) = _timed(controllability)
-    c = s.controller
     dp, de = _design_point(pivot, eq)
-    period = 0.0 if getattr(c, "lqr_continuous", False) else c.period
+    period, weights, integrator = _lqr_options(s, spec)
     t["lqr_design"], design = _timed(lambda: design_lqr(
-        s.robot, dp, de, period=period, weights=c.lqr_weights,
-        integrator=getattr(c, "lqr_integrator", False)))
+        spec, dp, de, period=period, weights=weights, integrator=integrator))
     info = {"state_dim": lin.state_dim, "controllability_rank": int(rank),
             "uncontrollable_modes": len(modes), "lqr_controllable_dim": design.controllable_dim}
-    if closed_loop is not None and c.type != "none":
+    if closed_loop is not None and s.controller_kind != "none":
         try:
             t["closed_loop"], cl = _timed(lambda: closed_loop.closed_loop_analysis(s))
             stable = getattr(cl, "stable", None)
@@ -101,7 +116,7 @@ def analyse_once(s, closed_loop) -> Dict[str, object]:
             info["closed_loop_error"] = f"{type(e).__name__}: {e}"
     if free is not None:
         try:
-            t["linearize_free_contact"], flin = _timed(lambda: linearize(s.robot, *free))
+            t["linearize_free_contact"], flin = _timed(lambda: linearize(spec, *free))
             info["free_contact_state_dim"] = flin.state_dim
         except Exception as e:
             info["free_contact_error"] = f"{type(e).__name__}: {e}"
@@ -109,9 +124,11 @@ def analyse_once(s, closed_loop) -> Dict[str, object]:
 
 
 def import_time() -> Optional[float]:
-    """Wall time of ``import cubli_drake.analysis, cubli_drake.control.lqr`` in a new interpreter."""
+    """Wall time of importing what the analysis uses (``cubli_drake.analysis.linear``,
+    ``cubli_drake.analysis.closed_loop``, ``cubli_drake.control.lqr``) in a new interpreter."""
     code = ("import time, sys; sys.path.insert(0, %r); t = time.perf_counter(); "
-            "import cubli_drake.analysis, cubli_drake.control.lqr; "
+            "import cubli_drake.analysis.linear, cubli_drake.analysis.closed_loop, "
+            "cubli_drake.control.lqr; "
             "print(time.perf_counter() - t)") % str(C.REPO)
     try:
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -123,14 +140,14 @@ def import_time() -> Optional[float]:
 
 def run(repeats: int = 3, only: Optional[List[str]] = None) -> Dict[str, object]:
     closed_loop = None
-    if importlib.util.find_spec("cubli_drake.closed_loop") is not None:
+    if importlib.util.find_spec("cubli_drake.analysis.closed_loop") is not None:
         try:
-            import cubli_drake.closed_loop as closed_loop  # noqa: F811
+            import cubli_drake.analysis.closed_loop as closed_loop  # noqa: F811
         except Exception as e:  # being written: report, do not fail
-            C.log(f"[analysis_speed] cubli_drake.closed_loop did not import: {e}")
+            C.log(f"[analysis_speed] cubli_drake.analysis.closed_loop did not import: {e}")
             closed_loop = None
     out: Dict[str, object] = {}
-    steps = ("linearize", "controllability", "lqr_design", "closed_loop")
+    steps = STEPS
     t_all = time.perf_counter()
     for path in C.scenario_paths(only):
         name = path.stem
@@ -171,20 +188,20 @@ def print_table(result: dict, file=None) -> None:
     rows = []
     for name, r in result["scenarios"].items():
         if "error" in r:
-            rows.append([name, "ERROR " + r["error"][:50]] + [""] * 8)
+            rows.append([name, "ERROR " + r["error"][:50]] + [""] * 9)
             continue
         op = r["operating_point"]
         med = r["median_s"]
         rows.append([
             name, f"{op['pivot']}/{op['equilibrium']}",
-            C.fmt(med.get("linearize"), 3), C.fmt(med.get("controllability"), 3),
+            C.fmt(med.get("load_robot"), 3), C.fmt(med.get("linearize"), 3), C.fmt(med.get("controllability"), 3),
             C.fmt(med.get("lqr_design"), 3), C.fmt(med.get("closed_loop"), 3),
             C.fmt(r["total_s"]["median"], 3), C.fmt(r["first_total_s"], 3),
             C.fmt(med.get("linearize_free_contact"), 3),
             {True: "yes", False: "NO"}.get(r["info"].get("closed_loop_stable"),
                                            "err" if "closed_loop_error" in r["info"] else "-"),
         ])
-    C.table(["scenario", "linearized at", "linearize", "ctrb", "lqr", "closed loop", "total",
+    C.table(["scenario", "linearized at", "robot", "linearize", "ctrb", "lqr", "closed loop", "total",
              "first total", "free-contact lin", "cl stable"], rows, file=file)
     errs = [(n, r["info"]["closed_loop_error"]) for n, r in result["scenarios"].items()
             if "info" in r and "closed_loop_error" in r["info"]]

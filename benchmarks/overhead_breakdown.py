@@ -1,6 +1,8 @@
 """What the parts of a scenario diagram cost per plant step: small controlled experiments.
 
-Each experiment builds a small diagram from the package's own pieces and Drake
+Each experiment builds a small diagram from the package's own pieces (the plant as
+``add_cube_plant`` adds it, the station of ``cubli_drake.station.make_station``, the
+motor of ``station.drive.make_motor``, a scenario through the one builder) and Drake
 primitives, runs it at the scenarios' 1 ms plant step, and reports microseconds per plant
 step (median of ``--repeats``).  They back the profiler's reading with numbers that do not
 depend on cProfile's overhead:
@@ -8,23 +10,26 @@ depend on cProfile's overhead:
 - ``framework``: the bare plant (cubli_usp on the ball pivot) with 50 extra unconnected
   leaf systems (C++ ``ConstantVectorSource``, and empty Python ``LeafSystem``s): what
   each system in a diagram costs the simulator on every step, even when it does nothing.
-- ``applied_force``: a time-dependent source on the plant's applied generalized force
-  port, evaluated on every plant step: the package's Python ``DisturbanceTorque`` (an
-  empty window list and one window) against Drake's C++ ``TrajectorySource`` of a
-  zero-order-hold ``PiecewisePolynomial`` with the same pulse.
-- ``motor``: the robot's motor model (``control.motor.make_motor``: Gains, Adders,
+- ``applied_force``: a time-dependent generalized force on the plant, evaluated on every
+  plant step: the station's own disturbance window (a C++ ``TrajectorySource``, the
+  station built with one window against none, no motor, sensors or brakes) against a
+  Python ``LeafSystem`` computing the same pulse from the time at each evaluation (a
+  benchmark-only control, with an empty and a one-window list): what a Python system
+  read at every plant step costs.
+- ``motor``: the robot's motor model (``station.drive.make_motor``: Gains, Adders,
   Saturations and, for cubli_usp, the friction ``SymbolicVectorSystem``) between a zero
   command and the plant, against a zero actuation source.
-- ``controller``: cube1d balancing on its edge (5 deg, LQR at 5 ms): the package's
-  Python ``LqrController`` fed by ``TrueState`` against the same gain in C++
-  (``ZeroOrderHold`` on the plant state -> ``AffineSystem`` u = -K (x - x0) ->
-  ``Saturation``), both through the motor model, no loggers.
+- ``controller``: cube1d balancing on its edge (diagrams/cube1d_edge_lqr.yaml, 5 deg, LQR
+  at 5 ms, true state), built by the one builder with no loggers in its two forms
+  (``board``: the TrueState and LQR laws on one Board; ``laws``: one LeafSystem each),
+  against the same gain in C++ on the same station (``ZeroOrderHold`` on the plant state
+  -> ``AffineSystem`` u = -K (x - x0) -> ``Saturation`` -> ``wheel_torque_command``).
 - ``plant_contact``: the bare plant resting on its constraints (the hinge's joint limit,
   the ground) against the same plant away from them, for each discrete contact
   approximation Drake offers: what the plant itself costs in the jump and free-contact
   scenarios.
-- ``numpy``: microseconds per call of small-vector numpy calls the controllers and
-  estimators make at every tick, against plain-Python equivalents.
+- ``numpy``: microseconds per call of small-vector numpy calls the laws could make at
+  every tick, against plain-Python equivalents.
 
     python benchmarks/overhead_breakdown.py [--json] [--quick] [--repeats N]
 """
@@ -43,25 +48,34 @@ import _common as C
 
 
 def _time_sim(build: Callable, duration: float, setup: Optional[Callable] = None) -> Dict[str, object]:
-    """us per 1 ms plant step of the diagram ``build()`` returns: (diagram, cube, extra)."""
+    """us per 1 ms plant step of the diagram ``build()`` returns: (diagram, cube, extra);
+    with ``extra`` a ScenarioDiagram, its own simulator (the scenario's initial state),
+    else a plain Simulator from the plant's equilibrium (upright on the hinge, the corner
+    on the ball)."""
     from pydrake.systems.analysis import Simulator
 
-    from cubli_drake.plant import set_equilibrium
+    from cubli_drake.model.plant import set_equilibrium
+    from cubli_drake.scenario.builder import ScenarioDiagram
 
     diagram, cube, extra = build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    pc = cube.plant.GetMyMutableContextFromRoot(context)
-    eq = "upright" if cube.config.pivot == "hinge" else "corner"
-    set_equilibrium(cube, pc, eq)
-    if setup:
-        setup(diagram, cube, context, extra)
+    if isinstance(extra, ScenarioDiagram):
+        simulator = extra.simulator()
+        context = simulator.get_mutable_context()
+    else:
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        pc = cube.plant.GetMyMutableContextFromRoot(context)
+        eq = "upright" if cube.config.pivot == "hinge" else "corner"
+        set_equilibrium(cube, pc, eq)
+        if setup:
+            setup(diagram, cube, context, extra)
+        simulator.Initialize()
     t0, c0 = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(duration)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     h = cube.plant.time_step()
     return {"us_per_step": wall / (duration / h) * 1e6, "cpu_fraction": cpu / wall,
-            "context": context, "cube": cube, "systems": len(diagram.GetSystems())}
+            "context": context, "cube": cube, "systems": len(C.leaf_systems(diagram))}
 
 
 def _compare(builds: Dict[str, Callable], duration: float, repeats: int,
@@ -84,10 +98,11 @@ def _compare(builds: Dict[str, Callable], duration: float, repeats: int,
 def _plant(robot: str, pivot: str):
     from pydrake.systems.framework import DiagramBuilder
 
-    from cubli_drake.plant import PlantConfig, add_cube_plant
+    from cubli_drake.model.plant import PlantConfig, add_cube_plant
+    from cubli_drake.model.robot import load_robot
 
     b = DiagramBuilder()
-    cube = add_cube_plant(b, robot, PlantConfig(pivot=pivot, time_step=1e-3))
+    cube = add_cube_plant(b, load_robot(robot), PlantConfig.of(pivot, time_step=1e-3))
     return b, cube
 
 
@@ -129,51 +144,84 @@ def exp_framework(duration: float, repeats: int) -> Dict[str, object]:
     }
 
 
-def exp_applied_force(duration: float, repeats: int) -> Dict[str, object]:
-    from pydrake.systems.primitives import TrajectorySource
-    from pydrake.trajectories import PiecewisePolynomial
+def _python_pulse(cube, windows):
+    """A benchmark-only Python LeafSystem: the generalized force of ``windows`` (station
+    ``Disturbance``s, ``applied_to: motors``) from the time, at every evaluation."""
+    from pydrake.systems.framework import LeafSystem
 
-    from cubli_drake.diagram import DisturbanceTorque
-    from cubli_drake.scenario import Disturbance
+    nv = cube.plant.num_velocities()
+    rows = [j.velocity_start() for j in cube.wheel_joints]
+
+    class PulseForce(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("generalized_force", nv, self._calc)
+
+        def _calc(self, context, out):
+            t = context.get_time()
+            f = np.zeros(nv)
+            for d in windows:
+                if d.start <= t < d.start + d.duration:
+                    for r, tau in zip(rows, d.torque):
+                        f[r] += tau
+            out.SetFromVector(f)
+
+    return PulseForce()
+
+
+def exp_applied_force(duration: float, repeats: int) -> Dict[str, object]:
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from cubli_drake.model.plant import PlantConfig
+    from cubli_drake.model.robot import load_robot
+    from cubli_drake.station.station import Disturbance, StationConfig, make_station
 
     pulse = Disturbance(start=1.0, duration=0.2, torque=[0.2, 0.2, 0.0], applied_to="motors")
 
-    def build(kind: str):
+    def build_station(kind: str):
+        def f():
+            station = make_station(load_robot("cubli_usp"), StationConfig(
+                plant=PlantConfig.of("ball", time_step=1e-3), motor=False, imus=False,
+                encoders=False, brakes=False, disturbances=[pulse] if kind == "station_pulse" else []))
+            b = DiagramBuilder()
+            b.AddSystem(station.diagram)
+            cmd = station.GetInputPort("wheel_torque_command")
+            zero = b.AddSystem(ConstantVectorSource(np.zeros(cmd.size())))
+            b.Connect(zero.get_output_port(), cmd)
+            return b.Build(), station.cube, None
+        return f
+
+    def build_python(kind: str):
         def f():
             b, cube = _plant("cubli_usp", "ball")
             _zero_actuation(b, cube)
-            port = cube.plant.get_applied_generalized_force_input_port()
-            nv = cube.plant.num_velocities()
-            if kind == "python_empty":
-                src = b.AddSystem(DisturbanceTorque(cube, []))
-            elif kind == "python_pulse":
-                src = b.AddSystem(DisturbanceTorque(cube, [pulse]))
-            elif kind == "cpp_pulse":
-                f_on = np.zeros(nv)
-                for j, tau in zip(cube.wheel_joints, pulse.torque):
-                    f_on[j.velocity_start()] += tau
-                t = [0.0, pulse.start, pulse.start + pulse.duration, 1e6]
-                vals = np.column_stack([np.zeros(nv), f_on, np.zeros(nv), np.zeros(nv)])
-                src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(t, vals)))
-            else:
-                src = None
-            if src is not None:
-                b.Connect(src.get_output_port(), port)
+            src = b.AddSystem(_python_pulse(cube, [pulse] if kind == "python_pulse" else []))
+            b.Connect(src.get_output_port(), cube.plant.get_applied_generalized_force_input_port())
             return b.Build(), cube, None
         return f
 
-    kinds = ("none", "python_empty", "python_pulse", "cpp_pulse")
-    out = {k: _strip(v) for k, v in _compare({k: build(k) for k in kinds}, duration, repeats).items()}
+    builds = {"none": lambda: _bare_ball(), "python_empty": build_python("python_empty"),
+              "python_pulse": build_python("python_pulse"), "station_none": build_station("station_none"),
+              "station_pulse": build_station("station_pulse")}
+    out = {k: _strip(v) for k, v in _compare(builds, duration, repeats).items()}
     base = out["none"]["median"]
     return {"us_per_step": out,
             "python_cost_us_per_step": out["python_pulse"]["median"] - base,
-            "cpp_cost_us_per_step": out["cpp_pulse"]["median"] - base}
+            "station_cost_us_per_step": out["station_pulse"]["median"] - out["station_none"]["median"]}
+
+
+def _bare_ball():
+    b, cube = _plant("cubli_usp", "ball")
+    _zero_actuation(b, cube)
+    return b.Build(), cube, None
 
 
 def exp_motor(duration: float, repeats: int) -> Dict[str, object]:
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from cubli_drake.control.motor import make_motor
+    from cubli_drake.model.robot import load_robot
+    from cubli_drake.station.drive import make_motor
 
     out = {}
     for robot, pivot in (("cube1d", "hinge"), ("cubli_usp", "ball"), ("cubli_eth", "ball")):
@@ -191,16 +239,10 @@ def exp_motor(duration: float, repeats: int) -> Dict[str, object]:
 
         r = _compare({"bare": build(False), "motor": build(True)}, duration, repeats)
         base, motor = r["bare"], r["motor"]
-        names = []
-        try:
-            from cubli_drake.robots import load_robot
-
-            spec = load_robot(robot)
-            names = [f"{spec.motor.model} model",
-                     "friction SymbolicVectorSystem" if (spec.wheel_friction.coulomb or spec.wheel_friction.drag)
-                     else "no Coulomb/drag friction"]
-        except Exception:
-            pass
+        spec = load_robot(robot)
+        f = spec.wheel_friction
+        names = [f"{spec.motor.model} model",
+                 "friction SymbolicVectorSystem" if (f.coulomb or f.drag) else "no Coulomb/drag friction"]
         out[f"{robot}/{pivot}"] = {"bare_us_per_step": _strip(base), "motor_us_per_step": _strip(motor),
                                    "motor_cost_us_per_step": motor["median"] - base["median"],
                                    "motor": names}
@@ -211,65 +253,67 @@ def exp_controller(duration: float, repeats: int) -> Dict[str, object]:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import AffineSystem, Saturation, ZeroOrderHold
 
-    from cubli_drake.control.lqr import LqrController, design_lqr
-    from cubli_drake.control.motor import make_motor
-    from cubli_drake.plant import PlantConfig, add_cube_plant
-    from cubli_drake.robots import load_robot
-    from cubli_drake.true_state import TrueState
+    from cubli_drake.scenario.builder import build as build_scenario
+    from cubli_drake.station.station import StationConfig, make_station
 
-    robot, period, tilt = "cube1d", 0.005, math.radians(5.0)
-    design = design_lqr(robot, "hinge", "upright", period=period)
-    limit = load_robot(robot).motor.torque_limit or math.inf
+    name, tilt = "cube1d_edge_lqr", 5.0
+    s = C.load(name, [f"initial.tilt_deg={tilt}", f"duration={duration}"])
 
-    def build(kind: str):
+    def scenario(form: str):
         def f():
-            b = DiagramBuilder()
-            cube = add_cube_plant(b, robot, PlantConfig(pivot="hinge", time_step=1e-3))
-            plant = cube.plant
-            motor = make_motor(b, cube)
-            if kind == "python":
-                truth = b.AddSystem(TrueState(cube))
-                b.Connect(plant.get_state_output_port(), truth.get_input_port())
-                ctrl = b.AddSystem(LqrController(design, period=period, torque_limit=limit))
-                for p in ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed"):
-                    b.Connect(truth.GetOutputPort(p), ctrl.GetInputPort(p))
-                b.Connect(ctrl.GetOutputPort("torque"), motor.command)
-            else:
-                names = list(plant.GetStateNames(False))
-                if names != list(design.state_names):
-                    raise RuntimeError(f"state order differs: {names} vs {design.state_names}")
-                nx = plant.num_multibody_states()
-                K = np.asarray(design.K)[:, :nx]
-                zoh = b.AddSystem(ZeroOrderHold(period, nx))
-                law = b.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, nx)), np.zeros(0),
-                                               np.zeros((K.shape[0], 0)), -K, K @ design.x0))
-                n = K.shape[0]
-                lim = limit if math.isfinite(limit) else 1e9
-                sat = b.AddSystem(Saturation(-lim * np.ones(n), lim * np.ones(n)))
-                b.Connect(plant.get_state_output_port(), zoh.get_input_port())
-                b.Connect(zoh.get_output_port(), law.get_input_port())
-                b.Connect(law.get_output_port(), sat.get_input_port())
-                b.Connect(sat.get_output_port(), motor.command)
-            return b.Build(), cube, None
+            sd = build_scenario(s, form=form, logs=())
+            return sd.diagram, sd.cube, sd
         return f
 
-    def tilt_it(diagram, cube, context, extra):
-        pc = cube.plant.GetMyMutableContextFromRoot(context)
-        cube.pivot_joint.set_angle(pc, cube.pivot_joint.get_angle(pc) + tilt)
+    def cpp():
+        sd = build_scenario(s, logs=())  # the scenario's own gain, x0 and torque limit
+        law = sd.controller
+        design = law.design
+        station = make_station(sd.spec, StationConfig(
+            plant=s.plant, motor=True, imus=False, encoders=False, brakes=False))
+        plant = station.cube.plant
+        names = list(plant.GetStateNames(False))
+        if names != list(design.state_names):
+            raise RuntimeError(f"state order differs: {names} vs {design.state_names}")
+        nx = plant.num_multibody_states()
+        K = np.asarray(design.K)[:, :nx]
+        b = DiagramBuilder()
+        b.AddSystem(station.diagram)
+        zoh = b.AddSystem(ZeroOrderHold(law.period, nx))
+        gain = b.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, nx)), np.zeros(0),
+                                        np.zeros((K.shape[0], 0)), -K, K @ design.x0))
+        n = K.shape[0]
+        lim = law.torque_limit if math.isfinite(law.torque_limit) else 1e9
+        sat = b.AddSystem(Saturation(-lim * np.ones(n), lim * np.ones(n)))
+        b.Connect(station.GetOutputPort("plant_state"), zoh.get_input_port())
+        b.Connect(zoh.get_output_port(), gain.get_input_port())
+        b.Connect(gain.get_output_port(), sat.get_input_port())
+        b.Connect(sat.get_output_port(), station.GetInputPort("wheel_torque_command"))
+        return b.Build(), station.cube, sd.initial_state
 
+    def set_x0(diagram, cube, context, x0):
+        cube.plant.SetPositionsAndVelocities(cube.plant.GetMyMutableContextFromRoot(context), x0)
+
+    def tilt_bare(diagram, cube, context, extra):
+        pc = cube.plant.GetMyMutableContextFromRoot(context)
+        cube.pivot_joint.set_angle(pc, cube.pivot_joint.get_angle(pc) + math.radians(tilt))
+
+    r = _compare({"board": scenario("board"), "laws": scenario("laws"), "cpp": cpp}, duration,
+                 repeats, setup=set_x0)
+    bare = _compare({"bare": lambda: _plain_hinge("cube1d")}, duration, repeats, setup=tilt_bare)["bare"]
     out = {}
-    r = _compare({"python": build("python"), "cpp": build("cpp"),
-                  "bare": lambda: _plain_hinge(robot)}, duration, repeats, setup=tilt_it)
-    for kind in ("python", "cpp"):
+    for kind in ("board", "laws", "cpp"):
         last = r[kind]["last"]
-        pc = last["cube"].plant.GetMyContextFromRoot(last["context"])
-        final = abs(math.degrees(last["cube"].pivot_joint.get_angle(pc)))
-        out[kind] = dict(_strip(r[kind]), final_tilt_deg=final)
-    base = r["bare"]
-    return {"robot": robot, "period_s": period, "initial_tilt_deg": 5.0, "duration_s": duration,
-            "python_lqr_us_per_step": out["python"], "cpp_lqr_us_per_step": out["cpp"],
-            "bare_plant_us_per_step (falls onto the floor)": _strip(base),
-            "python_over_cpp": C.ratio(out["python"]["median"], out["cpp"]["median"])}
+        cube = last["cube"]
+        pc = cube.plant.GetMyContextFromRoot(last["context"])
+        final = abs(math.degrees(cube.pivot_joint.get_angle(pc)))
+        out[kind] = dict(_strip(r[kind]), final_tilt_deg=final, systems=last["systems"])
+    return {"scenario": f"{name}.yaml", "initial_tilt_deg": tilt, "duration_s": duration,
+            "board_us_per_step": out["board"], "laws_us_per_step": out["laws"],
+            "cpp_lqr_us_per_step": out["cpp"],
+            "bare_plant_us_per_step (falls onto the floor)": _strip(bare),
+            "board_over_cpp": C.ratio(out["board"]["median"], out["cpp"]["median"]),
+            "laws_over_cpp": C.ratio(out["laws"]["median"], out["cpp"]["median"])}
 
 
 def _plain_hinge(robot):
@@ -285,7 +329,8 @@ def exp_plant_contact(duration: float, repeats: int) -> Dict[str, object]:
     from their constraints (hinge upright, ball pivot corner)."""
     from pydrake.systems.analysis import Simulator
 
-    from cubli_drake.plant import PlantConfig, build_cube_diagram, set_equilibrium
+    from cubli_drake.model.plant import PlantConfig, build_cube_diagram, set_equilibrium
+    from cubli_drake.model.robot import load_robot
 
     cases = [("cube1d", "hinge", "upright"), ("cube1d", "hinge", "lying"),
              ("cubli_usp", "ball", "corner"), ("cubli_usp", "free", "lying")]
@@ -304,8 +349,9 @@ def exp_plant_contact(duration: float, repeats: int) -> Dict[str, object]:
             walls = []
             try:
                 for _ in range(repeats):
-                    diagram, cube = build_cube_diagram(robot, PlantConfig(
-                        pivot=pivot, time_step=1e-3, discrete_contact_approximation=approx))
+                    config = PlantConfig.of(pivot, time_step=1e-3)
+                    config.multibody.discrete_contact_approximation = approx
+                    diagram, cube = build_cube_diagram(load_robot(robot), config)
                     sim = Simulator(diagram)
                     ctx = sim.get_mutable_context()
                     diagram.get_input_port(0).FixValue(ctx, np.zeros(cube.plant.num_actuators()))
@@ -347,7 +393,7 @@ def exp_numpy(number: int) -> Dict[str, object]:
 
 def run(quick: bool = False, repeats: Optional[int] = None) -> Dict[str, object]:
     repeats = repeats or (3 if quick else 5)
-    duration = 3.0 if quick else 10.0  # s simulated; a bare step is ~15 us, so this is cheap
+    duration = 3.0 if quick else 10.0  # s simulated; a bare step is ~15-40 us, so this is cheap
     t0 = time.perf_counter()
     out: Dict[str, object] = {"machine": C.machine_info(), "quick": quick, "repeats": repeats,
                               "duration_s": duration}
@@ -370,7 +416,7 @@ def run(quick: bool = False, repeats: Optional[int] = None) -> Dict[str, object]
 def print_table(r: dict, file=None) -> None:
     m = r["machine"]
     print(f"Overhead breakdown (us per 1 ms plant step, median of {r['repeats']}; python "
-          f"{m['python']}, drake {m['drake']})", file=file)
+          f"{m['python']}, drake {m['drake']}; load average {m['load_average']})", file=file)
     rows = []
     f = r.get("framework", {})
     if "error" not in f:
@@ -382,12 +428,13 @@ def print_table(r: dict, file=None) -> None:
     a = r.get("applied_force", {})
     if "error" not in a:
         u = a["us_per_step"]
-        rows += [["applied force: none", C.fmt(u["none"]["median"]), ""],
-                 ["  Python DisturbanceTorque, no window", C.fmt(u["python_empty"]["median"]), ""],
-                 ["  Python DisturbanceTorque, one pulse", C.fmt(u["python_pulse"]["median"]),
-                  f"+{a['python_cost_us_per_step']:.1f} us/step"],
-                 ["  C++ TrajectorySource (ZOH), same pulse", C.fmt(u["cpp_pulse"]["median"]),
-                  f"+{a['cpp_cost_us_per_step']:.1f} us/step"]]
+        rows += [["applied force: none (bare plant)", C.fmt(u["none"]["median"]), ""],
+                 ["  Python LeafSystem pulse, no window", C.fmt(u["python_empty"]["median"]), ""],
+                 ["  Python LeafSystem pulse, one window", C.fmt(u["python_pulse"]["median"]),
+                  f"+{a['python_cost_us_per_step']:.1f} us/step over the bare plant"],
+                 ["  station, no window", C.fmt(u["station_none"]["median"]), ""],
+                 ["  station, one window (C++ TrajectorySource)", C.fmt(u["station_pulse"]["median"]),
+                  f"+{a['station_cost_us_per_step']:.1f} us/step over the station"]]
     for key, v in (r.get("motor") or {}).items():
         if key == "error":
             rows.append(["motor", "ERROR", v])
@@ -397,10 +444,14 @@ def print_table(r: dict, file=None) -> None:
                      f"({', '.join(v['motor'])})"])
     c = r.get("controller", {})
     if "error" not in c:
-        rows += [["cube1d edge LQR, Python controller + TrueState", C.fmt(c["python_lqr_us_per_step"]["median"]),
-                  f"final tilt {c['python_lqr_us_per_step']['final_tilt_deg']:.3f} deg"],
-                 ["cube1d edge LQR, C++ ZOH + AffineSystem", C.fmt(c["cpp_lqr_us_per_step"]["median"]),
-                  f"final tilt {c['cpp_lqr_us_per_step']['final_tilt_deg']:.3f} deg"]]
+        for key, label in (("board_us_per_step", "builder, form board (TrueState + Lqr laws)"),
+                           ("laws_us_per_step", "builder, form laws"),
+                           ("cpp_lqr_us_per_step", "station + C++ ZOH + AffineSystem")):
+            v = c[key]
+            rows.append([f"cube1d edge LQR, {label}", C.fmt(v["median"]),
+                         f"final tilt {v['final_tilt_deg']:.3f} deg; {v['systems']} leaf systems"])
+        rows.append(["  bare plant, motors off (falls onto the floor)",
+                     C.fmt(c["bare_plant_us_per_step (falls onto the floor)"]["median"]), ""])
     else:
         rows.append(["controller", "ERROR", c["error"]])
     C.table(["experiment", "us/step", "note"], rows, file=file)

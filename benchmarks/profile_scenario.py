@@ -4,7 +4,8 @@
 
 ``auto`` (the default) probes every shipped scenario for 1 s of simulated time and
 profiles the one with the most microseconds per plant step.  The profile covers one
-``cubli_drake.simulate.simulate`` call.  cProfile sees Python only: Drake's C++ (the
+``cubli_drake.scenario.run.run(scenario, form=...)`` call (``--form board``, the
+default, or ``laws``).  cProfile sees Python only: Drake's C++ (the
 plant's SAP step, the C++ primitives, the simulator's event handling and pybind11's
 calls into Python) is the self time of ``Simulator.AdvanceTo``, reported as
 ``cpp_self_s``; ``python_callbacks_s`` is the rest of ``AdvanceTo``'s cumulative time,
@@ -16,10 +17,13 @@ read the shares, not the absolute times.
 the profiled run goes through a thin Python wrapper around ``Simulator.AdvanceTo`` that
 marks the simulation; the wrapper is removed afterwards.)
 
-``callbacks``: every Python function Drake calls directly, with the diagram systems it
-belongs to, calls per plant step (1.0 = on every step; 0.2 = every 5 ms), microseconds
-per call and its share of the simulation.  ``numpy_hotspots``: the numpy functions with
-the most cumulative time and the package functions that call them.
+``callbacks``: every Python function Drake calls directly (a board's tick, its output
+ports and cache entries), with the diagram systems it belongs to, calls per plant step
+(1.0 = on every step; 0.2 = every 5 ms), microseconds per call and its share of the
+simulation.  ``laws``: each law's ``update``, ``output`` and ``initialize`` (the
+functions of ``cubli_drake/laws``; a method a law inherits is listed under the class that
+defines it), calls per step and microseconds per call.  ``numpy_hotspots``: the numpy
+functions with the most cumulative time and the package functions that call them.
 
 With ``--pyinstrument`` (if installed) the text report of pyinstrument is added.
 """
@@ -99,49 +103,43 @@ def _short(file: str) -> str:
     return p.name
 
 
-def _leaf_systems(s) -> List[object]:
-    from pydrake.systems.framework import Diagram
+def _leaf_systems(s, form: str) -> List[object]:
+    from cubli_drake.scenario.builder import build
 
-    from cubli_drake.diagram import build_scenario_diagram
-
-    sd = build_scenario_diagram(copy.deepcopy(s))
-    out = []
-
-    def walk(d, prefix):
-        for sub in d.GetSystems():
-            if isinstance(sub, Diagram):
-                walk(sub, prefix + sub.get_name() + "/")
-            else:
-                out.append((prefix + sub.get_name(), sub))
-
-    walk(sd.diagram, "")
-    return out
+    return C.leaf_systems(build(copy.deepcopy(s), form=form).diagram)
 
 
 def _systems_of(qualname: str, leaves) -> List[str]:
-    cls = qualname.split(".")[0]
-    return [name for name, sys_ in leaves if any(k.__name__ == cls for k in type(sys_).__mro__)]
+    """The leaf systems whose class (or a base) is named in ``qualname`` (a board's methods
+    are ``Board_.<locals>.Impl._tick``: its systems are the boards)."""
+    parts = set(qualname.split("."))
+    out = []
+    for name, sys_ in leaves:
+        names = {k.__name__ for k in type(sys_).__mro__}
+        if "Board_" in parts and type(sys_).__module__ == "cubli_drake.systems.board":
+            out.append(name)
+        elif parts & names - {"LeafSystem", "System", "object", "SystemBase"}:
+            out.append(name)
+    return out
 
 
 # ---------------------------------------------------------------------------- probing
 
 
-def _us_per_step(s, duration: float) -> Optional[float]:
-    from cubli_drake.simulate import simulate
-
+def _us_per_step(s, duration: float, form: str) -> Optional[float]:
     s = copy.deepcopy(s)
     s.duration = min(s.duration, duration)
     if s.plant.time_step <= 0:
         return None
-    r = simulate(s)
-    return r.wall_time_s / (s.duration / s.plant.time_step) * 1e6
+    r = C.timed_run(s, form)
+    return r["wall_s"] / (s.duration / s.plant.time_step) * 1e6
 
 
-def pick_slowest() -> Tuple[str, Dict[str, Optional[float]]]:
+def pick_slowest(form: str) -> Tuple[str, Dict[str, Optional[float]]]:
     probe = {}
     for p in C.scenario_paths():
         try:
-            probe[p.stem] = _us_per_step(C.load(str(p)), PROBE_DURATION)
+            probe[p.stem] = _us_per_step(C.load(str(p)), PROBE_DURATION, form)
         except Exception as e:
             C.log(f"[profile] probe {p.stem}: {e}")
     ok = {k: v for k, v in probe.items() if v is not None}
@@ -166,15 +164,15 @@ def _entry(key, value, steps, sim_cum) -> Dict[str, object]:
     }
 
 
-def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, object]:
-    from cubli_drake.simulate import simulate
-
+def profile(s, top: int = 25, with_pyinstrument: bool = False, form: str = "board") -> Dict[str, object]:
     from pydrake.systems.analysis import Simulator
 
-    steps = s.duration / s.plant.time_step if s.plant.time_step > 0 else None
-    unprofiled = simulate(copy.deepcopy(s)).wall_time_s
+    from cubli_drake.scenario.run import run
+
+    steps = C.plant_steps(s)
+    unprofiled = C.timed_run(s, form)["wall_s"]
     # Python 3.12's cProfile does not see pybind11's AdvanceTo as a call of its own, so the
-    # simulation would vanish into simulate()'s self time: a thin Python wrapper marks it.
+    # simulation would vanish into run()'s self time: a thin Python wrapper marks it.
     original = Simulator.AdvanceTo
 
     def _profiled_advance_to(self, boundary_time):
@@ -185,7 +183,7 @@ def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, obje
     try:
         t0 = time.perf_counter()
         pr.enable()
-        result = simulate(copy.deepcopy(s))
+        result = run(copy.deepcopy(s), form=form)
         pr.disable()
         profiled_total = time.perf_counter() - t0
     finally:
@@ -203,7 +201,7 @@ def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, obje
     top_self = [_entry(k, v, steps, sim_cum)
                 for k, v in sorted(stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]]
 
-    leaves = _leaf_systems(s)
+    leaves = _leaf_systems(s, form)
     callbacks = []
     for k, v in stats.items():
         if k in adv:
@@ -233,9 +231,18 @@ def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, obje
                              "ncalls": cv[1], "cumtime_s": cv[3]} for ck, cv in callers]
         numpy.append(e)
 
+    laws = []
+    for k, v in stats.items():
+        if "/cubli_drake/laws/" not in k[0].replace("\\", "/") or k[2] not in ("update", "output", "initialize"):
+            continue
+        e = _entry(k, v, steps, sim_cum)
+        laws.append(e)
+    laws.sort(key=lambda e: e["cumtime_s"], reverse=True)
+
     py_leaves = [(n, type(x).__name__) for n, x in leaves if type(x).__module__.startswith("cubli_drake")]
     out = {
         "scenario": s.name,
+        "form": form,
         "duration_s": s.duration,
         "plant_steps": steps,
         "unprofiled_wall_s": unprofiled,
@@ -251,6 +258,7 @@ def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, obje
         "cpp_leaf_systems": sorted({type(x).__name__ for _, x in leaves
                                     if not type(x).__module__.startswith("cubli_drake")}),
         "callbacks": callbacks,
+        "laws": laws,
         "top_cumulative": top_cum,
         "top_self": top_self,
         "numpy_hotspots": numpy,
@@ -261,7 +269,7 @@ def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, obje
 
             p = Profiler(interval=0.0005)
             p.start()
-            simulate(copy.deepcopy(s))
+            run(copy.deepcopy(s), form=form)
             p.stop()
             out["pyinstrument_text"] = p.output_text(unicode=False, color=False)
         except ImportError:
@@ -270,17 +278,17 @@ def profile(s, top: int = 25, with_pyinstrument: bool = False) -> Dict[str, obje
 
 
 def run(scenario: str = "auto", quick: bool = False, top: int = 25,
-        with_pyinstrument: bool = False) -> Dict[str, object]:
+        with_pyinstrument: bool = False, form: str = "board") -> Dict[str, object]:
     t0 = time.perf_counter()
     probe = None
     if scenario == "auto":
-        scenario, probe = pick_slowest()
+        scenario, probe = pick_slowest(form)
         C.log(f"[profile] slowest per plant step: {scenario} "
               f"({probe[scenario]:.1f} us/step over {PROBE_DURATION:g} s)")
-    s = C.synthesized_scenario(scenario) if scenario in C.SYNTHESIZED else C.load(scenario)
+    s = C.scenario(scenario)
     if quick:
         s.duration = min(s.duration, QUICK_DURATION)
-    out = profile(s, top, with_pyinstrument)
+    out = profile(s, top, with_pyinstrument, form)
     out["probe_us_per_step"] = probe
     out["machine"] = C.machine_info()
     out["quick"] = quick
@@ -290,8 +298,8 @@ def run(scenario: str = "auto", quick: bool = False, top: int = 25,
 
 def print_table(r: dict, file=None) -> None:
     m = r["machine"]
-    print(f"Profile of {r['scenario']} ({r['duration_s']:g} s simulated; python {m['python']}, "
-          f"drake {m['drake']}): unprofiled {C.fmt(r['unprofiled_us_per_step'])} us/step; "
+    print(f"Profile of {r['scenario']} (form {r['form']}, {r['duration_s']:g} s simulated; python "
+          f"{m['python']}, drake {m['drake']}; load average {m['load_average']}): unprofiled {C.fmt(r['unprofiled_us_per_step'])} us/step; "
           f"under cProfile AdvanceTo {r['sim_cumulative_s']:.2f} s = C++ self "
           f"{r['cpp_self_s']:.2f} s + Python callbacks {r['python_callbacks_s']:.2f} s "
           f"({100 * (r['python_share'] or 0):.0f} %)", file=file)
@@ -302,6 +310,12 @@ def print_table(r: dict, file=None) -> None:
         [e["function"], ",".join(e["systems"])[:48] or "-", C.fmt(e["calls_per_step"], 2),
          C.fmt(e["us_per_call"]), C.fmt(e["cumtime_s"], 3), C.fmt(100 * e["share_of_sim"], 1)]
         for e in r["callbacks"][:20]], file=file)
+    if r.get("laws"):
+        print("\nLaw calls (cubli_drake/laws; cProfile-inflated: read the shares)", file=file)
+        C.table(["law function", "where", "ncalls", "calls/step", "us/call", "cum s", "% of sim"], [
+            [e["function"][:50], e["where"][:40], e["ncalls"], C.fmt(e["calls_per_step"], 2),
+             C.fmt(e["us_per_call"]), C.fmt(e["cumtime_s"], 3), C.fmt(100 * (e["share_of_sim"] or 0), 1)]
+            for e in r["laws"][:20]], file=file)
     print("\nTop functions by cumulative time", file=file)
     C.table(["function", "where", "ncalls", "calls/step", "tottime s", "cumtime s", "% of sim"], [
         [e["function"][:60], e["where"][:45], e["ncalls"], C.fmt(e["calls_per_step"], 2),
@@ -324,9 +338,10 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help=f"at most {QUICK_DURATION:g} s simulated")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--pyinstrument", action="store_true", help="add pyinstrument's report")
+    ap.add_argument("--form", choices=C.FORMS, default="board", help="the builder's form")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
-    result = run(a.scenario, a.quick, a.top, a.pyinstrument)
+    result = run(a.scenario, a.quick, a.top, a.pyinstrument, a.form)
     C.emit(result, a.json, print_table, a.out)
     return 0
 

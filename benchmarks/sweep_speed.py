@@ -1,11 +1,12 @@
 """Sweep throughput: a batch of short independent simulations on 1 and on 2 processes.
 
 The batch: ``--runs`` (8) runs of diagrams/cube1d_edge_lqr.yaml, each released at a
-different initial tilt (-7 .. +7 deg), each a full ``simulate`` (build, run, score) in a
-worker of ``concurrent.futures.ProcessPoolExecutor(max_workers=N)`` for N = 1 and 2.
+different initial tilt (-7 .. +7 deg), each a full ``cubli_drake.scenario.run.run``
+(the one builder, ``form="board"``; build, run, score) in a worker of
+``concurrent.futures.ProcessPoolExecutor(max_workers=N)`` for N = 1 and 2.
 
-Workers are started with the ``spawn`` method, as ``cubli_drake.sweep`` does (a fork of
-Drake's threaded parent can deadlock).  The pool's start-up (spawning, importing pydrake
+Workers are started with the ``spawn`` method, as ``cubli_drake.scenario.parallel`` does
+(a fork of Drake's threaded parent can deadlock).  The pool's start-up (spawning, importing pydrake
 and the package in each worker) is timed apart, as ``startup_s``: ``runs_per_s`` is the
 warm pool's throughput over the batch, ``cold_runs_per_s`` includes the start-up.
 ``speedup`` = runs_per_s(2) / runs_per_s(1) (ideal: the usable cores, at most 2 here);
@@ -17,8 +18,9 @@ below 2 the cores are not independent (hyper-threads, a shared or oversubscribed
 and no code change reaches a 1.8x sweep speed-up; ``speedup_vs_machine`` is the sweep's
 speed-up divided by it.
 
-``package``: the same batches on the package's own ``cubli_drake.parallel.JobRunner``
-(what the sweeps, the ROA and sysid use; it sets one BLAS thread per worker).
+``package``: the same batches on the package's own
+``cubli_drake.scenario.parallel.JobRunner`` (what the sweeps, the ROA and sysid use; it
+sets one BLAS thread per worker).  The target is judged on it.
 
 ``blas1``: the same batches with OPENBLAS_NUM_THREADS, OMP_NUM_THREADS and
 MKL_NUM_THREADS set to 1 in the workers.  numpy's bundled OpenBLAS starts a thread per
@@ -52,7 +54,7 @@ def _worker_init(repo: str) -> None:
 
     if repo not in sys.path:
         sys.path.insert(0, repo)
-    import cubli_drake.simulate  # noqa: F401  (the import is part of the start-up)
+    import cubli_drake.scenario.run  # noqa: F401  (the import is part of the start-up)
 
 
 def _ready(_) -> float:
@@ -63,7 +65,7 @@ def _ready(_) -> float:
 def _ready_with_package(_) -> float:
     """``_ready`` after importing what a run imports (a 1-process JobRunner runs in this
     process, which has not imported it yet; a spawned worker has not either)."""
-    import cubli_drake.simulate  # noqa: F401
+    import cubli_drake.scenario.run  # noqa: F401
 
     return _ready(_)
 
@@ -87,8 +89,8 @@ def _helper_thread_cpu() -> float:
 
 def one_run(job) -> Dict[str, object]:
     path, tilt, duration = job
-    from cubli_drake.scenario import load_scenario
-    from cubli_drake.simulate import simulate
+    from cubli_drake.scenario.run import run
+    from cubli_drake.scenario.schema import load_scenario
 
     h0 = _helper_thread_cpu()
     t0, c0 = time.perf_counter(), time.process_time()
@@ -96,7 +98,7 @@ def one_run(job) -> Dict[str, object]:
     s.initial.tilt_deg = float(tilt)
     if duration:
         s.duration = float(duration)
-    r = simulate(s)
+    r = run(s)
     return {"tilt_deg": tilt, "balanced": bool(r.summary()["balanced"]),
             "sim_wall_s": r.wall_time_s, "run_wall_s": time.perf_counter() - t0,
             "run_cpu_s": time.process_time() - c0, "helper_thread_cpu_s": _helper_thread_cpu() - h0}
@@ -163,12 +165,9 @@ def batch(workers: int, jobs, blas_threads: Optional[int] = None) -> Dict[str, o
 
 
 def batch_package(workers: int, jobs) -> Dict[str, object]:
-    """One batch on the package's own ``cubli_drake.parallel.JobRunner`` (what ``sweep``,
-    the ROA and sysid use): spawn pool, one BLAS thread per worker."""
-    import sys
-
-    sys.path.insert(0, str(C.REPO))
-    from cubli_drake.parallel import JobRunner
+    """One batch on the package's own ``cubli_drake.scenario.parallel.JobRunner`` (what the
+    sweeps, the ROA and sysid use): spawn pool, one BLAS thread per worker."""
+    from cubli_drake.scenario.parallel import JobRunner
 
     t0 = time.perf_counter()
     with JobRunner(processes=workers) as runner:
@@ -218,7 +217,7 @@ def run(n_runs: int = 8, repeats: int = 3, duration: Optional[float] = None,
     variants = {"default": None}
     if blas_variant:
         variants["blas1"] = 1
-    variants["package"] = "package"  # cubli_drake.parallel.JobRunner
+    variants["package"] = "package"  # cubli_drake.scenario.parallel.JobRunner
     per = {v: {w: [] for w in worker_counts} for v in variants}
     cpu: Dict[int, List[float]] = {w: [] for w in worker_counts}
     t_all = time.perf_counter()
@@ -245,7 +244,7 @@ def run(n_runs: int = 8, repeats: int = 3, duration: Optional[float] = None,
         result["blas1"] = {"env": {k: "1" for k in BLAS_VARS}, "workers": ob,
                            "speedup": _speedup(ob, worker_counts, base)}
     pk = {str(w): _summarize(per["package"][w], []) for w in worker_counts}
-    result["package"] = {"runner": "cubli_drake.parallel.JobRunner", "workers": pk,
+    result["package"] = {"runner": "cubli_drake.scenario.parallel.JobRunner", "workers": pk,
                          "speedup": _speedup(pk, worker_counts, base)}
     result["benchmark_wall_s"] = time.perf_counter() - t_all
     return result

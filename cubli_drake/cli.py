@@ -20,27 +20,50 @@ def _robot_arg(value: str) -> str:
 def _sensor_list(value: str) -> tuple:
     """``--sensors imu,encoder`` -> ("imu", "encoder"); unknown names are refused here,
     by the analysis's own check."""
-    import argparse
-
-    from .analysis import SENSOR_SETS, AnalysisError, _expand_sensors
+    from .analysis.linear import SENSOR_SETS, AnalysisError, expand_sensors
 
     names = tuple(v.strip() for v in value.split(",") if v.strip())
     try:
         if not names:
             raise AnalysisError(f"no sensor named; choose from {sorted(SENSOR_SETS)}")
-        _expand_sensors(names)
+        expand_sensors(names)
     except AnalysisError as e:
         raise argparse.ArgumentTypeError(f"--sensors {value!r}: {e}") from None
     return names
 
 
+def scenario_path(value: str) -> Path:
+    """A scenario file by path, or a shipped scenario by name (``cube1d_jump_balance``)."""
+    from .scenario.schema import ScenarioError, diagrams_dir
+
+    path = Path(value)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    shipped = diagrams_dir() / f"{value}.yaml"
+    if shipped.exists():
+        return shipped
+    names = sorted(p.stem for p in diagrams_dir().glob("*.yaml"))
+    raise ScenarioError(f"scenario {value!r}: no such file, and not a shipped scenario "
+                        f"({', '.join(names)})")
+
+
+def load(args):
+    """The scenario of ``args.scenario`` with the ``--set`` (and ``--duration``) overrides,
+    validated like the file."""
+    from .scenario.schema import load_scenario
+
+    overrides = list(getattr(args, "set", None) or [])
+    if getattr(args, "duration", None) is not None:
+        overrides.append(f"duration={args.duration!r}")
+    return load_scenario(scenario_path(args.scenario), overrides)
+
+
 def cmd_list(args) -> int:
-    from .robots import ROBOT_IDS, load_robot
-    from .plant import EQUILIBRIA
+    from .model.plant import EQUILIBRIA
+    from .model.robot import ROBOT_IDS, load_robot
+    from .scenario.schema import diagrams_dir
 
     robots = {rid: load_robot(rid).description for rid in ROBOT_IDS}
-    from .scenario import diagrams_dir
-
     diagrams = diagrams_dir()
     scenarios = sorted(p.name for p in diagrams.glob("*.yaml")) if diagrams.exists() else []
     if args.json:
@@ -59,7 +82,8 @@ def cmd_list(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from .analysis import linearize
+    from .analysis.linear import linearize, summary
+    from .model.robot import load_robot
 
     if args.scenario is not None:
         return _analyze_scenario(args)
@@ -68,21 +92,23 @@ def cmd_analyze(args) -> int:
         raise ValueError(f"analyze needs {', '.join(missing)} (or a scenario file with --closed-loop)")
     start = time.perf_counter()
     lin = linearize(
-        args.robot,
+        load_robot(args.robot),
         args.pivot,
         args.equilibrium,
         time_step=args.time_step,
         joint_damping=not args.no_damping,
         sensors=args.sensors,
     )
-    out = lin.summary()
+    out = summary(lin)
     if args.gramian_horizon is not None:
-        from .analysis import gramian_summary
+        from .analysis.linear import gramian_summary
 
-        W = lin.controllability_gramian(args.gramian_horizon)
+        from .analysis.linear import controllability_gramian
+
+        W = controllability_gramian(lin.A, lin.B, args.gramian_horizon, lin.time_step)
         out["controllability_gramian"] = gramian_summary(W, args.gramian_horizon, lin.state_names)
     if args.discretize is not None:
-        from .analysis import discretization_summary
+        from .analysis.linear import discretization_summary
 
         out["discretization"] = discretization_summary(lin.discretize(args.discretize))
     out["wall_time_s"] = time.perf_counter() - start
@@ -132,14 +158,15 @@ def _analyze_scenario(args) -> int:
     loop on Drake's linearization, continuous and sampled at the controller period."""
     if not args.closed_loop:
         raise ValueError("analyze SCENARIO needs --closed-loop (the open-loop analysis takes --robot)")
-    from .closed_loop import closed_loop_analysis
+    from .analysis.closed_loop import closed_loop_analysis
 
     start = time.perf_counter()
-    out = closed_loop_analysis(args.scenario).summary()
+    scenario = load(args)
+    out = closed_loop_analysis(scenario).summary()
     if args.roa:
-        from .roa import roa_analysis
+        from .analysis.roa import roa_analysis
 
-        out.update(roa_analysis(args.scenario).summary())
+        out.update(roa_analysis(scenario).summary())
     out["wall_time_s"] = time.perf_counter() - start
     if args.json:
         print(json.dumps(out))
@@ -170,14 +197,11 @@ def _analyze_scenario(args) -> int:
 def cmd_simulate(args) -> int:
     import numpy as np
 
-    from .scenario import load_scenario
-    from .simulate import simulate
+    from .scenario.run import run
 
-    scenario = load_scenario(args.scenario)
-    if args.duration is not None:
-        scenario.duration = args.duration
+    scenario = load(args)
     meshcat = _start_meshcat(args) if args.meshcat else None
-    result = simulate(scenario, meshcat=meshcat, progress=not args.quiet)
+    result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form)
     summary = result.summary()
     if args.out:
         out = Path(args.out)
@@ -186,7 +210,7 @@ def cmd_simulate(args) -> int:
                             tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
                             torque_Nm=result.torque, plant_state=result.states)
         (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
-        from .viz import plot_response
+        from .viz.figures import plot_response
 
         plot_response(result, out / f"{scenario.name}.png", title=scenario.description)
         if meshcat is not None:
@@ -202,14 +226,14 @@ def cmd_simulate(args) -> int:
 
 def cmd_sysid(args) -> int:
     """Paper 001 section IV on the scenario's edge-balancing loop (cubli_drake.sysid)."""
-    from .sysid import run_sysid
+    from .analysis.sysid import run_sysid
 
     kwargs = dict(realizations=2, periods=3) if args.quick else {}
-    result = run_sysid(args.scenario, workers=args.processes or os.cpu_count() or 1,
+    result = run_sysid(load(args), workers=args.processes or os.cpu_count() or 1,
                        progress=not args.json, **kwargs)
     out = result.summary()
     if args.out:
-        from .sysid import plot_bode
+        from .analysis.sysid import plot_bode
 
         Path(args.out).mkdir(parents=True, exist_ok=True)
         out["figure"] = str(plot_bode(result, Path(args.out) / "sysid_bode.png"))
@@ -225,9 +249,10 @@ def cmd_sysid(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import jump_threshold
+    from .experiments.sweep import jump_threshold
+    from .model.robot import load_robot
 
-    result = jump_threshold(args.robot, args.brake, processes=args.processes,
+    result = jump_threshold(load_robot(args.robot), args.brake, processes=args.processes,
                             progress=not args.json or args.progress, scheduler=args.scheduler)
     out = result.summary()
     if args.json:
@@ -245,25 +270,22 @@ def cmd_sweep(args) -> int:
 
 def cmd_demo(args) -> int:
     """The main job: cube1d jumps up from lying and balances (paper 000), headless-safe."""
-    from .scenario import diagrams_dir, load_scenario
-    from .simulate import simulate
-    from .viz import export_diagram_graphviz, plot_response
+    from .scenario.builder import build
+    from .scenario.run import run_diagram
+    from .viz.figures import export_diagram_graphviz, plot_response
 
-    scenario = load_scenario(args.scenario or diagrams_dir() / "cube1d_jump_balance.yaml")
-    if args.duration is not None:
-        scenario.duration = args.duration
+    args.scenario = args.scenario or "cube1d_jump_balance"
+    scenario = load(args)
     out = Path(args.out)
     meshcat = None if args.no_meshcat else _start_meshcat(args)
-    result = simulate(scenario, meshcat=meshcat, progress=not args.json)
+    sd = build(scenario, meshcat)
+    result = run_diagram(sd, meshcat=meshcat, progress=not args.json)
     summary = result.summary()
     files = {"figure": str(plot_response(result, out / f"{scenario.name}.png",
                                          title=scenario.description))}
     if meshcat is not None:
         files["recording"] = str(_write_recording(meshcat, out / f"{scenario.name}.html"))
-    from .diagram import build_scenario_diagram
-
-    files["diagram"] = str(export_diagram_graphviz(build_scenario_diagram(scenario).diagram,
-                                                   out / f"{scenario.name}_diagram.dot"))
+    files["diagram"] = str(export_diagram_graphviz(sd.diagram, out / f"{scenario.name}_diagram.dot"))
     summary["files"] = files
     (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
     if args.json:
@@ -287,7 +309,7 @@ def cmd_demo(args) -> int:
 
 
 def _start_meshcat(args):
-    from .viz import start_meshcat
+    from .viz.meshcat import start_meshcat
 
     meshcat = start_meshcat(args.host, args.port)  # localhost unless --host says otherwise
     print(f"[meshcat] {meshcat.web_url()}", file=sys.stderr, flush=True)
@@ -295,7 +317,7 @@ def _start_meshcat(args):
 
 
 def _write_recording(meshcat, path: Path) -> Path:
-    from .viz import write_recording
+    from .viz.meshcat import write_recording
 
     write_recording(meshcat, path)
     print(f"[meshcat] recording written to {path}", file=sys.stderr, flush=True)
@@ -307,8 +329,15 @@ def _meshcat_address_args(s) -> None:
     s.add_argument("--port", type=int, default=None, help="Meshcat port")
 
 
+def _scenario_args(s, help_text: str) -> None:
+    s.add_argument("scenario", help=help_text + " (a YAML path, or a shipped scenario's name)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a scenario value, validated like the file "
+                        "(e.g. controller.period=0.01, initial.tilt_deg=8); repeatable")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from .plant import EQUILIBRIA, PIVOTS
+    from .model.plant import EQUILIBRIA, PIVOTS
 
     all_equilibria = sorted({e for names in EQUILIBRIA.values() for e in names})
     p = argparse.ArgumentParser(
@@ -323,7 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_list)
 
     s = sub.add_parser("analyze", help="linearize the plant at an equilibrium, or a scenario's closed loop")
-    s.add_argument("scenario", nargs="?", default=None, help="a scenario file (with --closed-loop)")
+    s.add_argument("scenario", nargs="?", default=None,
+                   help="a scenario file or shipped scenario name (with --closed-loop)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a scenario value (with a scenario)")
     s.add_argument("--closed-loop", action="store_true", help="the scenario's controller on the linearized plant")
     s.add_argument("--roa", action="store_true", help="with --closed-loop: the region of attraction too")
     s.add_argument("--robot", type=_robot_arg,
@@ -344,8 +376,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_analyze)
 
-    s = sub.add_parser("simulate", help="run a scenario file (diagrams/*.yaml)")
-    s.add_argument("scenario", help="path to a scenario YAML file")
+    s = sub.add_parser("simulate", help="run a scenario (diagrams/*.yaml)")
+    _scenario_args(s, "the scenario")
+    s.add_argument("--form", choices=["board", "laws"], default="board",
+                   help="one board per rate (default) or one LeafSystem per law")
     s.add_argument("--duration", type=float, default=None, help="override the duration [s]")
     s.add_argument("--meshcat", action="store_true", help="show it in Meshcat")
     _meshcat_address_args(s)
@@ -355,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
 
     s = sub.add_parser("sysid", help="multisine identification of the edge model (paper 001 IV)")
-    s.add_argument("scenario", help="an edge-balancing scenario, e.g. diagrams/cubli_eth_edge_sysid.yaml")
+    _scenario_args(s, "an edge-balancing scenario, e.g. cubli_eth_edge_sysid")
     s.add_argument("--quick", action="store_true", help="2 realizations x 3 periods instead of 4 x 7")
     s.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
     s.add_argument("--out", default=None, help="folder for the Bode figure")
@@ -373,7 +407,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser("demo", help="the main job: cube1d jumps up and balances")
-    s.add_argument("scenario", nargs="?", default=None, help="another scenario file")
+    s.add_argument("scenario", nargs="?", default=None, help="another scenario (file or name)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a scenario value")
     s.add_argument("--duration", type=float, default=None, help="override the duration [s]")
     s.add_argument("--no-meshcat", action="store_true", help="skip Meshcat and the recording")
     _meshcat_address_args(s)
@@ -386,9 +422,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from .analysis import AnalysisError
-    from .plant import PlantConfigError
-    from .robots import RobotSpecError
+    from .analysis.linear import AnalysisError
+    from .model.plant import PlantConfigError
+    from .model.robot import RobotSpecError
 
     try:
         return args.func(args)

@@ -105,6 +105,17 @@ def test_simulate_json_keys_and_logs(tmp_path):
     assert abs(np.degrees(logs["tilt_rad"][0]) - 5.0) < 0.1
 
 
+def test_simulate_a_shipped_scenario_by_name_with_overrides():
+    out = json.loads(run("simulate", "cube1d_edge_lqr", "--set", "initial.tilt_deg=2.0",
+                         "--set", "controller.period=0.01", "--duration", "1.0", "--json",
+                         "--quiet").stdout)
+    assert out["max_tilt_deg"] == pytest.approx(2.0, abs=1e-6) and out["duration_s"] == 1.0
+    bad = run("simulate", "cube1d_edge_lqr", "--set", "controller.period=-1", "--quiet", check=False)
+    assert bad.returncode == 2 and "controller.period" in bad.stderr and "-1" in bad.stderr
+    missing = run("simulate", "no_such_scenario", check=False)
+    assert missing.returncode == 2 and "cube1d_jump_balance" in missing.stderr
+
+
 def test_simulate_reports_estimator_error():
     out = json.loads(run("simulate", "diagrams/cubli_eth_corner_lqr.yaml", "--json", "--quiet").stdout)
     assert 0.0 < out["estimator_rms_error_deg"] < 0.5
@@ -125,8 +136,8 @@ def test_analyze_closed_loop_of_shipped_scenario_and_a_destabilized_one(tmp_path
     assert max(re for re, im in out["closed_loop_eigenvalues"]) < 1e-9
     bad = tmp_path / "bad.yaml"
     # an angle gain below m g l (0.85 N m/rad) cannot hold the cube up
-    bad.write_text("robot: cube1d\nplant: {pivot: hinge}\ncontroller:\n  type: pid\n"
-                   "  pid: {angle: {kp: 0.5, ki: 0.0, kd: 0.3}, wheel: {kp: 0.0, ki: 0.0, kd: 0.0}}\n"
+    bad.write_text("robot: cube1d\nplant: {pivot: hinge}\ncontroller: !Pid\n"
+                   "  gains: {angle: {kp: 0.5, ki: 0.0, kd: 0.3}, wheel: {kp: 0.0, ki: 0.0, kd: 0.0}}\n"
                    "initial: {equilibrium: upright}\n")
     proc = run("analyze", str(bad), "--closed-loop", "--json", check=False)
     assert proc.returncode == 0

@@ -1,30 +1,31 @@
-"""Closed-loop verification (cubli_drake.closed_loop): every shipped controller is stable,
+"""Closed-loop verification (cubli_drake.analysis.closed_loop): every shipped controller is stable,
 the linear loops agree with second methods (the LQR design's own closed loop, the feedback
 linearization's designed poles, the nonlinear Drake diagram, a gain sweep of the real
 controller), and deliberately broken controllers are reported unstable."""
 
-import dataclasses
 import json
 import math
 
 import numpy as np
 import pytest
 import scipy.optimize
-from pydrake.math import RollPitchYaw, RotationMatrix
-from pydrake.systems.analysis import Simulator
 
-from cubli_drake.analysis import AnalysisError
-from cubli_drake.closed_loop import (
+from cubli_drake.analysis.closed_loop import (
     _verdict,
     closed_loop_analysis,
     decompose,
     shipped_controller_scenarios,
 )
+from cubli_drake.analysis.linear import AnalysisError
+from cubli_drake.control import config as kinds
 from cubli_drake.control.feedback_linearization import designed_roll_pitch_poles
-from cubli_drake.control.lqr import LqrController, design_lqr
-from cubli_drake.diagram import build_scenario_diagram
-from cubli_drake.plant import GRAVITY, equilibrium_pose, mass_properties, set_equilibrium
-from cubli_drake.scenario import diagrams_dir, load_scenario
+from cubli_drake.control.lqr import design_lqr
+from cubli_drake.laws.lqr import Lqr
+from cubli_drake.model.plant import GRAVITY, equilibrium_state, mass_properties
+from cubli_drake.model.reduced import CubeModel
+from cubli_drake.model.robot import load_robot
+from cubli_drake.scenario.builder import build
+from cubli_drake.scenario.schema import diagrams_dir, load_scenario
 
 SHIPPED = shipped_controller_scenarios()
 KEYS = ("closed_loop_eigenvalues", "stable", "state_dim", "marginal_modes", "margins",
@@ -126,16 +127,17 @@ def test_hinge_lqr_reports_the_wheel_angle_as_its_only_marginal_mode(edge_lqr):
 
 def test_pid_internal_states_are_part_of_the_loop():
     r = closed_loop_analysis(scenario("cube1d_balance_pid"))
-    assert r.internal_state_names == ["pid_sum_angle_error", "pid_sum_wheel_error",
-                                      "pid_prev_angle_error", "pid_prev_wheel_error"]
+    assert r.internal_state_names == [f"controller_pid.{n}" for n in (
+        "sum_angle_error", "sum_wheel_error", "prev_angle_error", "prev_wheel_error")]
     g = r.controller.gains
     T = r.period
     # torque = kp e + ki T sum + kd rate + kp_w e_w + ki_w T sum_w (+ kd_w difference)
     names = r.plant_state_names
-    assert r.Du[0, names.index("pivot_hinge_q")] == pytest.approx(g.angle.kp, rel=1e-7)
-    assert r.Du[0, names.index("pivot_hinge_w")] == pytest.approx(g.angle.kd, rel=1e-7)
-    assert r.Du[0, names.index("wheel_joint_w")] == pytest.approx(g.wheel.kp + g.wheel.kd / T, rel=1e-6)
-    assert r.Dz[0, :2] == pytest.approx([g.angle.ki * T, g.wheel.ki * T], rel=1e-6)
+    # AutoDiffXd through the law: exact to rounding.
+    assert r.Du[0, names.index("pivot_hinge_q")] == pytest.approx(g.angle.kp, rel=1e-12)
+    assert r.Du[0, names.index("pivot_hinge_w")] == pytest.approx(g.angle.kd, rel=1e-12)
+    assert r.Du[0, names.index("wheel_joint_w")] == pytest.approx(g.wheel.kp + g.wheel.kd / T, rel=1e-12)
+    assert r.Dz[0, :2] == pytest.approx([g.angle.ki * T, g.wheel.ki * T], rel=1e-12)
     np.testing.assert_allclose(r.Fz, np.diag([1.0, 1.0, 0.0, 0.0]), atol=1e-9)
     assert r.stable
 
@@ -151,8 +153,8 @@ def test_lqr_loop_matches_the_design(name):
     s = scenario(name)
     r = closed_loop_analysis(s)
     d = r.controller.design
-    pivot, eq = ("ball", "corner") if s.initial.equilibrium == "corner" else ("hinge", "upright")
-    again = design_lqr(s.robot, pivot, eq, period=s.controller.period, weights=s.controller.lqr_weights)
+    pivot, eq = ("ball", "corner") if s.controller.balance == "corner" else ("hinge", "upright")
+    again = design_lqr(load_robot(s.robot), pivot, eq, period=s.controller.period, weights=s.controller.weights)
     np.testing.assert_allclose(again.K, d.K, rtol=1e-9, atol=1e-12)
     n = len(r.plant_state_names)
     np.testing.assert_allclose(r.Du, -d.K[:, :n], rtol=0, atol=1e-6 * np.max(np.abs(d.K)))
@@ -169,9 +171,11 @@ def test_lqr_loop_matches_the_design(name):
 
 def test_feedback_linearization_poles_are_the_designed_ones():
     """(s^2 + 2 zeta wn s + wn^2)(s + alpha zeta wn)^2, twice (roll and pitch), within 1 %."""
-    r = closed_loop_analysis(scenario("cubli_usp_corner_fl"))
-    c = r.controller
-    design = designed_roll_pitch_poles(c.zeta, c.omega_n, c.alpha)
+    s = scenario("cubli_usp_corner_fl")
+    r = closed_loop_analysis(s)
+    c = s.controller
+    omega_n = c.omega_n or CubeModel.from_robot(load_robot(s.robot)).corner_pole
+    design = designed_roll_pitch_poles(c.zeta, omega_n, c.alpha)
     want = np.concatenate([design, design])
     got = match(r.eigenvalues, want)
     np.testing.assert_allclose(got, want, rtol=0, atol=0.01 * np.min(np.abs(design)))
@@ -179,18 +183,11 @@ def test_feedback_linearization_poles_are_the_designed_ones():
     assert [m["kind"] for m in r.marginal_modes] == ["conserved", "conserved"]
 
 
-def test_fd_step_does_not_matter():
-    s = scenario("cubli_usp_corner_fl")
-    a = closed_loop_analysis(s, fd_step=1e-6)
-    b = closed_loop_analysis(s, fd_step=1e-5)
-    np.testing.assert_allclose(a.Du, b.Du, rtol=0, atol=1e-6 * np.max(np.abs(a.Du)))
-
-
 # --------------------------------------------------------------- broken controllers
 
 
 def _hinge_mgl(robot):
-    mp = mass_properties(robot)
+    mp = mass_properties(load_robot(robot))
     return mp.mass * GRAVITY * math.hypot(mp.p_BoBcm[1], mp.p_BoBcm[2])
 
 
@@ -199,8 +196,8 @@ def test_pid_with_angle_gain_below_mgl_is_unstable():
     polynomial, I_w (kp - m g l), turns negative."""
     mgl = _hinge_mgl("cube1d")
     s = scenario("cube1d_balance_pid")
-    assert s.controller.pid.angle.kp > mgl  # the shipped gain is above it
-    s.controller.pid.angle.kp = 0.8 * mgl
+    assert s.controller.gains.angle.kp > mgl  # the shipped gain is above it
+    s.controller.gains.angle.kp = 0.8 * mgl
     r = closed_loop_analysis(s)
     assert r.stable is False and r.stable_continuous is False
     assert r.unstable_modes and all(abs(z) >= 1 for z in r.unstable_modes)
@@ -209,15 +206,24 @@ def test_pid_with_angle_gain_below_mgl_is_unstable():
     assert m["nominal_stable"] is False and m["gain_margin_db"] is None
 
 
+def _lqr_with(law, K):
+    """The same LQR law with another gain matrix."""
+    import dataclasses as dc
+
+    return Lqr(dc.replace(law.design, K=K), load_robot(law.design.robot).wheel_joints,
+               getattr(law, "R_BM", None), period=law.period, torque_limit=law.torque_limit,
+               fall_limit=law.fall_limit)
+
+
 @pytest.mark.parametrize("name, state", [("cube1d_edge_lqr", "pivot_hinge_q"),
                                          ("cubli_eth_corner_lqr", "pivot_ball_wx")])
 def test_lqr_with_a_flipped_gain_is_unstable(name, state):
     s = scenario(name)
-    d = closed_loop_analysis(s).controller.design
+    law = closed_loop_analysis(s).controller
+    d = law.design
     K = d.K.copy()
     K[:, d.state_names.index(state)] *= -1.0
-    bad = LqrController(dataclasses.replace(d, K=K), s.controller.period)
-    r = closed_loop_analysis(s, controller=bad)
+    r = closed_loop_analysis(s, controller=_lqr_with(law, K))
     assert r.stable is False and r.stable_continuous is False
     assert np.max(np.abs(r.discrete_eigenvalues)) > 1.0
 
@@ -246,28 +252,25 @@ def test_verdict_definition_on_small_examples():
 # -------------------------------------------------------------- against the diagram
 
 
-def _simulate_samples(s, tilt, duration, axis="x"):
-    """The plant state deviations that the controller's ticks sample, in the real diagram,
-    released at ``tilt`` rad from the equilibrium (about the world x axis)."""
-    sd = build_scenario_diagram(s)
-    sim = Simulator(sd.diagram)
-    ctx = sim.get_mutable_context()
+def _simulate_samples(s, tilt, duration):
+    """The plant state deviations that the controller's ticks sample, in the scenario's
+    diagram (the one builder), released at ``tilt`` rad from the equilibrium (about the
+    world x axis)."""
+    import copy
+
+    s = copy.deepcopy(s)
+    s.initial.tilt_deg = math.degrees(tilt)
+    sd = build(s)
+    sim = sd.simulator()
     cube = sd.cube
-    pc = cube.plant.GetMyMutableContextFromRoot(ctx)
-    set_equilibrium(cube, pc, s.initial.equilibrium)
-    x_eq = cube.plant.GetPositionsAndVelocities(pc).copy()
-    if s.plant.pivot == "hinge":
-        cube.pivot_joint.set_angle(pc, cube.pivot_joint.get_angle(pc) + tilt)
-    else:
-        R = RotationMatrix.MakeXRotation(tilt).multiply(
-            equilibrium_pose(cube, s.initial.equilibrium).rotation())
-        cube.pivot_joint.set_angles(pc, RollPitchYaw(R).vector())
-    x_init = cube.plant.GetPositionsAndVelocities(pc).copy()
+    pc = cube.plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    x_eq = equilibrium_state(cube, s.initial.equilibrium)
+    x_init = sd.initial_state
     T, h = s.controller.period, s.plant.time_step
     steps = int(round(duration / T))
     out = []
     for k in range(steps + 1):
-        if s.plant.use_sampled_output_ports:
+        if s.plant.multibody.use_sampled_output_ports:
             # The plant steps before the tick: the tick at kT reads x(kT + h), held on
             # (kT, kT + h]; sample mid-way to stay clear of rounding in event times.
             sim.AdvanceTo(k * T + 0.5 * h)
@@ -318,7 +321,7 @@ def test_the_timing_is_exact(edge_release):
 
 def test_without_sampled_output_ports_the_torque_is_one_plant_step_late():
     s = scenario("cube1d_edge_lqr")
-    s.plant.use_sampled_output_ports = False
+    s.plant.multibody.use_sampled_output_ports = False
     xs, steps = _simulate_samples(s, math.radians(0.1), 0.5)
     auto = closed_loop_analysis(s, discretization="drake")
     assert auto.delay == s.plant.time_step
@@ -331,7 +334,7 @@ def test_corner_prediction_matches_the_nonlinear_diagram():
     mapped to the controller's quaternion and body rates), true state, released at 0.1 and
     0.01 deg: the error is the nonlinearity (it drops 10x with the tilt)."""
     s = scenario("cubli_eth_corner_lqr")
-    s.estimator = "true_state"
+    s.estimator = kinds.TrueState()
     s.controller.start = 0.0
     s.initial.hold_until = 0.0
     r = closed_loop_analysis(s, discretization="drake")
@@ -353,8 +356,6 @@ def test_usp_edge_lqr_settles_where_the_wheel_carries_the_coulomb_friction():
     assert turning.stable and not band.stable
     assert any(e.real > 1.0 and abs(e.imag) < 1e-9 for e in band.eigenvalues)
     i = turning.plant_state_names.index("wheel_1_joint_w")
-    from cubli_drake.robots import load_robot
-
     f = load_robot("cubli_usp").wheel_friction
     w_star = f.coulomb / (turning.Du[0, i] - f.viscous)
     xs, _ = _simulate_samples(s, math.radians(0.1), 4.0)
@@ -374,11 +375,10 @@ def test_lqr_edge_margins_and_the_gain_sweep(edge_lqr):
     assert 30.0 < m.phase_margin_deg < 90.0
     assert m.delay_margin_s > 0 and m.gain_crossovers_rad_s and m.verified
     s = scenario("cube1d_edge_lqr")
-    d = edge_lqr.controller.design
+    law = edge_lqr.controller
 
     def stable(k):
-        c = LqrController(dataclasses.replace(d, K=k * d.K), s.controller.period)
-        return closed_loop_analysis(s, controller=c).stable
+        return closed_loop_analysis(s, controller=_lqr_with(law, k * law.design.K)).stable
 
     def bisect(lo, hi):  # stable at lo, unstable at hi (either order)
         for _ in range(12):
@@ -412,8 +412,8 @@ def test_phase_margin_against_a_rotated_loop(edge_lqr):
 
 def test_errors_name_the_field():
     s = scenario("cube1d_edge_lqr")
-    s.controller.type = "none"
-    with pytest.raises(AnalysisError, match="controller.type"):
+    s.controller = kinds.NoController()
+    with pytest.raises(AnalysisError, match="NoController"):
         closed_loop_analysis(s)
     s = scenario("cube1d_edge_lqr")
     s.initial.equilibrium = "lying"
@@ -428,6 +428,6 @@ def test_errors_name_the_field():
     with pytest.raises(AnalysisError, match="coulomb 'band'"):
         closed_loop_analysis(scenario("cubli_usp_corner_fl"), coulomb="band")
     s = scenario("cube1d_edge_lqr")
-    s.plant.time_step = 0.0
+    s.plant.multibody.time_step = 0.0
     with pytest.raises(AnalysisError, match="plant.time_step"):
         closed_loop_analysis(s, discretization="drake")

@@ -1,4 +1,6 @@
-"""The free pivot: hybrid contact with the ground (face, edge, corner, flight)."""
+"""The free pivot: hybrid contact with the ground (face, edge, corner, flight).  The drops
+are Scenarios through the one builder and run function (cubli_drake.experiments.drop);
+the rest probe the plant itself."""
 
 import math
 
@@ -7,9 +9,12 @@ import pytest
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
 
-from cubli_drake import physics
-from cubli_drake.drop import simulate_drop
-from cubli_drake.plant import PlantConfig, build_cube_diagram, set_equilibrium, support_points
+from cubli_drake.experiments.drop import drop_scenario, random_orientation, simulate_drop
+from cubli_drake.model import physics
+from cubli_drake.model.plant import PlantConfig, build_cube_diagram, set_equilibrium, support_points
+from cubli_drake.model.robot import load_robot
+from cubli_drake.model.rotations import quat_to_rotation
+from cubli_drake.scenario.builder import build
 
 ROBOTS = ["cube1d", "cubli_usp", "cubli_eth"]
 
@@ -35,14 +40,37 @@ def test_drop_from_30cm_comes_to_rest_on_a_face(robot, seed):
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_drop_penetration_under_1mm_at_quarter_millisecond(robot):
     r = simulate_drop(robot, height=0.30, seed=0, duration=1.0,
-                      config=PlantConfig(pivot="free", time_step=2.5e-4))
+                      config=PlantConfig.of("free", time_step=2.5e-4))
     assert r.nan_free
     assert r.max_penetration_mm < 1.0
     assert r.energy_max <= 1.01 * r.energy_initial
 
 
+def test_drop_starts_at_rest_with_its_lowest_point_at_the_height():
+    """The builder's drop pose (initial.orientation, initial.height): the given rotation,
+    at rest, its lowest collision point exactly ``height`` above the floor."""
+    q = random_orientation(4)
+    sd = build(drop_scenario("cubli_usp", height=0.2, quaternion_wxyz=-2.0 * q), logs=("plant_state",))
+    plant = sd.cube.plant
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, sd.initial_state)
+    assert physics.lowest_point_height(sd.cube, ctx) == pytest.approx(0.2, abs=1e-12)
+    np.testing.assert_allclose(physics.body_pose(sd.cube, ctx).rotation().matrix(), quat_to_rotation(q),
+                               atol=1e-12)
+    assert np.all(plant.GetVelocities(ctx) == 0.0)
+
+
+def test_bad_drops_are_named():
+    with pytest.raises(ValueError, match="needs the 'free' pivot"):
+        drop_scenario("cube1d", config=PlantConfig.of("hinge"))
+    with pytest.raises(ValueError, match="height: -0.1 must be a non-negative"):
+        drop_scenario("cube1d", height=-0.1)
+    with pytest.raises(ValueError, match="duration: 0.0 must be positive"):
+        drop_scenario("cube1d", duration=0.0)
+
+
 def _free_sim(robot, equilibrium, time_step=1e-3):
-    diagram, cube = build_cube_diagram(robot, PlantConfig(pivot="free", time_step=time_step))
+    diagram, cube = build_cube_diagram(load_robot(robot), PlantConfig.of("free", time_step=time_step))
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     diagram.get_input_port(0).FixValue(ctx, np.zeros(cube.plant.num_actuators()))

@@ -1,17 +1,24 @@
 """Paper 003's quaternion feedback linearization (FL) and its linear Euler-angle PD baseline.
 
-Every model term of the controllers comes from the plant; these tests check each against
+Every model term of the laws comes from the plant; these tests check each against
 Drake (gravity generalized forces, mass matrix, time derivatives, Linearize), then the
 closed loop: linearized poles against the design of eq. (134), and nonlinear simulations
 of paper 003's experiments on the ball pivot with the true state.
 
-Simulation set-up (``simulate``): discrete plant at 1 ms on the ball pivot, no joint
-damping; the wheel-bearing friction of eq. (76) with Table 2's values is applied by a
-helper (``WheelLoads``) on the wheel joints, so that the controllers' friction
-compensation has something to cancel.  Exp. 3's disturbance is extra torque on the x and
-y motors (on the wheel joints, so the body feels -0.2 N m about body x and y), as the
-paper applied it; like any motor torque it is internal and leaves the angular momentum
-unchanged.
+The laws are ``cubli_drake.laws.corner``'s, built as a scenario builds them
+(``make_law``, checked against ``cubli_drake.control.factory.make_controller``); the
+tick-level checks call the law (``update``/``output``) or run it as one Drake system
+(``LawSystem``).
+
+Simulation set-up (``simulate``): the scenario builder and run on
+diagrams/cubli_usp_disturbance.yaml (discrete plant at 1 ms on the ball pivot, true
+state, the spec's current-driven motor).  The wheel-bearing friction of eq. (76) with
+Table 2's values is the station's: Coulomb and drag in the motor model (sign(w)
+smoothed to tanh(w / 0.1 rad/s)), the viscous part as the wheel joints' damping; so the
+laws' friction compensation has something to cancel.  Exp. 3's disturbance is extra
+torque on the x and y motors (on the wheel joints, so the body feels -0.2 N m about body
+x and y), as the paper applied it; like any motor torque it is internal and leaves the
+angular momentum unchanged.
 """
 
 import math
@@ -24,40 +31,67 @@ import scipy.optimize
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput
 
-from cubli_drake.analysis import linearize
-from cubli_drake.control.euler_pd import EulerPd
+from cubli_drake.control import config as kinds
+from cubli_drake.control.factory import make_controller
 from cubli_drake.control.feedback_linearization import (
-    CubeModel,
+    design_gains,
+    designed_roll_pitch_poles,
+    fl_gains,
+    yaw_poles,
+)
+from cubli_drake.laws.base import LawError
+from cubli_drake.laws.corner import (
+    EulerPd,
     FeedbackLinearization,
     FlGains,
     SinusoidalYaw,
-    designed_roll_pitch_poles,
-    fl_gains,
-    quat_conj,
-    quat_multiply,
-    wheel_friction_torque,
-    yaw_poles,
-    yaw_twist,
+    corner_quaternion,
 )
-from cubli_drake.plant import (
+from cubli_drake.laws.estimators import TrueState
+from cubli_drake.model.linear import linearize
+from cubli_drake.model.plant import (
     PlantConfig,
-    add_cube_plant,
     build_cube_diagram,
     equilibrium_pose,
     mass_properties,
-    set_equilibrium,
 )
-from cubli_drake.robots import load_robot
+from cubli_drake.model.reduced import CubeModel, ReducedModelError, wheel_friction_torque
+from cubli_drake.model.robot import load_robot
+from cubli_drake.model.rotations import quat_conj, quat_multiply, yaw_twist
+from cubli_drake.scenario.builder import build
+from cubli_drake.scenario.run import advance
+from cubli_drake.scenario.schema import diagrams_dir, load_scenario
+from cubli_drake.scenario.scoring import score
+from cubli_drake.station.station import Disturbance
+from cubli_drake.systems import LawSystem
 from paper_values import G, USP, USP_FRICTION
 
 ROBOT = "cubli_usp"
+SPEC = load_robot(ROBOT)
 CONTROLLERS = [FeedbackLinearization, EulerPd]
+KIND = {FeedbackLinearization: kinds.FeedbackLinearization, EulerPd: kinds.EulerPd}
 
 
 # ------------------------------------------------------------------------ helpers
+
+
+def ball_cube(time_step=1e-3, **options):
+    return build_cube_diagram(SPEC, PlantConfig.of("ball", time_step=time_step, **options))
+
+
+CUBE = ball_cube()[1]
+
+
+def make_law(cls=FeedbackLinearization, *, zeta=math.sqrt(2) / 2, omega_n=0.0, alpha=0.2,
+             gains=None, **kw):
+    """The law as ``make_controller`` builds it (gains designed by eq. (134) from the
+    plant, the corner reference, the spec's friction and torque limit), with the
+    law's own options (``yaw_from_first_sample``, ``fall_limit``, ...) in ``kw``."""
+    model = CubeModel.from_robot(SPEC)
+    kw.setdefault("torque_limit", SPEC.motor.torque_limit)
+    return cls(model, gains or design_gains(model, zeta, omega_n, alpha),
+               corner_quaternion(model.up_B), friction=SPEC.wheel_friction, **kw)
 
 
 def ball_inputs(cube, x):
@@ -78,45 +112,21 @@ def ball_inputs(cube, x):
     return q, w_B, th_w, w_w
 
 
-class BallTrueState(LeafSystem):
-    """Plant state -> the four controller inputs (``ball_inputs``)."""
-
-    def __init__(self, cube):
-        super().__init__()
-        self._cube = cube
-        n = cube.plant.num_positions() + cube.plant.num_velocities()
-        self._x = self.DeclareVectorInputPort("plant_state", n)
-        for i, (name, size) in enumerate(
-            [("quaternion", 4), ("angular_velocity", 3), ("wheel_angle", 3), ("wheel_speed", 3)]
-        ):
-            self.DeclareVectorOutputPort(name, size, lambda c, o, i=i: o.SetFromVector(
-                ball_inputs(self._cube, self._x.Eval(c))[i]))
+def law_inputs(q, w=np.zeros(3), th_w=np.zeros(3), w_w=np.zeros(3)):
+    return dict(quaternion=np.asarray(q, float), angular_velocity=np.asarray(w, float),
+                wheel_angle=np.asarray(th_w, float), wheel_speed=np.asarray(w_w, float))
 
 
-class WheelLoads(LeafSystem):
-    """Generalized forces on the wheel joints: -tau_f(w_w) of eq. (76) (Table 2) and an
-    optional pulse ``(t0, duration, torques)`` of extra motor torque."""
+def latch_indices(law):
+    """Where the law's state (torque, fallen, internal: controller.py) keeps the
+    reference's latch: (latched flag, yaw, start time)."""
+    names = law.state_names()
+    return [names.index(f"{law.name}.reference_{k}") for k in ("latched", "yaw", "t0")]
 
-    def __init__(self, cube, friction=True, pulse=None):
-        super().__init__()
-        plant = cube.plant
-        self._nq, self._nv = plant.num_positions(), plant.num_velocities()
-        self._wv = cube.wheel_speed_indices()
-        self._friction = cube.robot.wheel_friction if friction else None
-        self._pulse = pulse
-        self._x = self.DeclareVectorInputPort("plant_state", self._nq + self._nv)
-        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc)
 
-    def _calc(self, context, out):
-        x = self._x.Eval(context)
-        f = np.zeros(self._nv)
-        if self._friction is not None:
-            f[self._wv] -= wheel_friction_torque(x[[self._nq + i for i in self._wv]], self._friction)
-        if self._pulse is not None:
-            t0, duration, torque = self._pulse
-            if t0 <= context.get_time() < t0 + duration:
-                f[self._wv] += torque
-        out.SetFromVector(f)
+def one_tick(law, u, t=0.0, x=None):
+    """The law's state after one tick from ``x`` (default its initial state)."""
+    return law.update(law.initial_state() if x is None else x, u, t)
 
 
 def corner_rotation(cube, tilt_deg=0.0, axis=(1.0, 0.4, 0.0), yaw=0.0) -> RotationMatrix:
@@ -126,54 +136,36 @@ def corner_rotation(cube, tilt_deg=0.0, axis=(1.0, 0.4, 0.0), yaw=0.0) -> Rotati
         equilibrium_pose(cube, "corner").rotation())
 
 
-def simulate(controller, duration, *, tilt_deg=0.0, axis=(1.0, 0.4, 0.0), yaw=0.0, pulse=None,
-             time_step=1e-3):
-    builder = DiagramBuilder()
-    cube = add_cube_plant(builder, ROBOT, PlantConfig(pivot="ball", time_step=time_step,
-                                                      joint_damping=False))
-    truth = builder.AddSystem(BallTrueState(cube))
-    loads = builder.AddSystem(WheelLoads(cube, pulse=pulse))
-    builder.AddSystem(controller)
-    state = cube.plant.get_state_output_port()
-    builder.Connect(state, truth.get_input_port(0))
-    builder.Connect(state, loads.get_input_port(0))
-    builder.Connect(loads.get_output_port(0), cube.plant.get_applied_generalized_force_input_port())
-    for name in ("quaternion", "angular_velocity", "wheel_angle", "wheel_speed"):
-        builder.Connect(truth.GetOutputPort(name), controller.GetInputPort(name))
-    builder.Connect(controller.GetOutputPort("torque"), cube.plant.get_actuation_input_port())
-    period = controller.period
-    logs = {
-        "x": LogVectorOutput(state, builder, period),
-        "tau": LogVectorOutput(controller.GetOutputPort("torque"), builder, period),
-        "fallen": LogVectorOutput(controller.GetOutputPort("fallen"), builder, period),
-        "ref": LogVectorOutput(controller.GetOutputPort("reference_quaternion"), builder, period),
-    }
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    plant_context = cube.plant.GetMyMutableContextFromRoot(context)
-    set_equilibrium(cube, plant_context, "corner")
-    R = corner_rotation(cube, tilt_deg, axis, yaw)
-    cube.pivot_joint.set_angles(plant_context, RollPitchYaw(R).vector())
-    simulator.AdvanceTo(duration)
-    out = {k: log.FindLog(context) for k, log in logs.items()}
-    t = out["x"].sample_times()
-    X = out["x"].data().T
-    up = controller.model.up_B
-    quats, w_B, w_w = [], [], []
-    for x in X:
-        q, w, _, ww = ball_inputs(cube, x)
-        quats.append(q)
-        w_B.append(w)
-        w_w.append(ww)
-    quats = np.array(quats)
-    tilt = np.array([math.degrees(math.acos(np.clip((RotationMatrix(
-        RollPitchYaw(x[:3])).matrix() @ up)[2], -1.0, 1.0))) for x in X])
+def corner_scenario(cls, duration, *, disturbance=None, **controller):
+    """diagrams/cubli_usp_disturbance.yaml with the controller ``cls``'s kind (fields
+    ``controller``) and the disturbance (start, duration, motor torques) or none."""
+    s = load_scenario(diagrams_dir() / "cubli_usp_disturbance.yaml")
+    s.controller = KIND[cls](**controller)
+    s.disturbances = [] if disturbance is None else [
+        Disturbance(start=disturbance[0], duration=disturbance[1], torque=list(disturbance[2]),
+                    applied_to="motors")]
+    s.duration = duration
+    return s
+
+
+def simulate(s, *, rotation=None, form="board"):
+    """Build and run ``s`` (the builder's run: ``sd.simulator()``, ``advance``, ``score``),
+    from the corner turned to ``rotation`` (R_WB) if given; keeps the final context."""
+    sd = build(s, form=form)
+    if rotation is not None:
+        x0 = sd.initial_state.copy()
+        iq = sd.cube.pivot_joint.position_start()
+        x0[iq:iq + 3] = RollPitchYaw(rotation).vector()
+        sd.initial_state = x0
+    simulator = sd.simulator()
+    advance(sd, simulator)
+    r = score(sd, simulator.get_context(), 0.0)
+    inputs = [ball_inputs(sd.cube, x) for x in r.states.T]
     return SimpleNamespace(
-        t=t, x=X, q=quats, w=np.array(w_B), w_w=np.array(w_w), tilt_deg=tilt,
-        tau=out["tau"].data().T, fallen=out["fallen"].data().T[:, 0],
-        q_ref=out["ref"].data().T, cube=cube,
-    )
+        t=r.times, x=r.states.T, q=np.array([i[0] for i in inputs]),
+        w=np.array([i[1] for i in inputs]), w_w=np.array([i[3] for i in inputs]),
+        tilt_deg=np.degrees(r.tilt), tau=r.logs["command"].T, fallen=r.logs["fallen"][0],
+        result=r, sd=sd, context=simulator.get_context())
 
 
 def time_after_which(t, signal, threshold):
@@ -188,18 +180,15 @@ def time_after_which(t, signal, threshold):
 
 @pytest.fixture(scope="module")
 def corner_lin():
-    return linearize(ROBOT, "ball", "corner", joint_damping=False)
+    return linearize(SPEC, "ball", "corner", joint_damping=False)
 
 
-def torque_jacobian(controller, cube, x0, h=1e-6):
-    """Central differences of the controller's held torque (one tick through the System)
-    with respect to the plant state."""
-    context = controller.CreateDefaultContext()
+def torque_jacobian(law, cube, x0, h=1e-6):
+    """Central differences of the law's torque after one tick with respect to the
+    plant state."""
 
     def torque(x):
-        for i, value in enumerate(ball_inputs(cube, x)):
-            controller.get_input_port(i).FixValue(context, value)
-        return np.array(controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).value())
+        return one_tick(law, law_inputs(*ball_inputs(cube, x)))[:3]
 
     assert np.max(np.abs(torque(x0))) < 1e-12  # the equilibrium needs no torque
     return np.column_stack([(torque(x0 + h * e) - torque(x0 - h * e)) / (2 * h)
@@ -245,37 +234,55 @@ def test_alpha_zero_gives_eq125():
 
 
 def test_model_terms_come_from_the_plant(corner_lin):
-    mp = mass_properties(ROBOT)
-    c = FeedbackLinearization(ROBOT)
+    mp = mass_properties(SPEC)
+    config = kinds.FeedbackLinearization()
+    c = make_controller(config, CUBE)  # what a scenario runs
     m = c.model
     assert m.mass == mp.mass
     np.testing.assert_array_equal(m.r_c, mp.p_BoBcm)
     np.testing.assert_array_equal(m.I_O, mp.I_O)
     np.testing.assert_array_equal(m.I_w, mp.wheel_axial)
     np.testing.assert_allclose(m.Ibar_c, mp.I_O - np.diag(mp.wheel_axial), rtol=0, atol=1e-18)
-    # The default omega_n is the plant's open-loop corner pole, from Drake's Linearize.
+    # The default omega_n (0 in the config) is the plant's open-loop corner pole, from
+    # Drake's Linearize.
+    assert config.omega_n == 0.0
     pole = max(e.real for e in corner_lin.eigenvalues())
-    assert c.omega_n == pytest.approx(pole, rel=1e-6)
-    assert c.omega_n == pytest.approx(8.2538, abs=1e-4)  # docs/paper-notes.md
+    assert m.corner_pole == pytest.approx(pole, rel=1e-6)
+    assert m.corner_pole == pytest.approx(8.2538, abs=1e-4)  # docs/paper-notes.md
     # Gains from eq. (134) with the plant's gamma and delta.
-    assert c.gains == fl_gains(c.zeta, c.omega_n, c.alpha, m.gamma, m.delta)
+    assert c.gains == fl_gains(config.zeta, m.corner_pole, config.alpha, m.gamma, m.delta)
     assert m.delta == pytest.approx(m.mass * G * np.linalg.norm(mp.p_BoBcm) / mp.wheel_axial[0])
     # Friction of eq. (76) from the spec: Table 2.
     f = load_robot(ROBOT).wheel_friction
     assert (f.coulomb, f.viscous, f.drag) == (
         USP_FRICTION["tau_c"], USP_FRICTION["b_w"], USP_FRICTION["c_d"])
+    assert c.friction == f
     # Defaults: 5 ms, 0.5 N m (spec), zeta = sqrt(2)/2, alpha = 0.2.
-    assert (c.period, c.torque_limit, c.zeta, c.alpha) == (0.005, 0.5, math.sqrt(2) / 2, 0.2)
+    assert (c.period, c.torque_limit, config.zeta, config.alpha) == (0.005, 0.5, math.sqrt(2) / 2, 0.2)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_make_law_is_what_a_scenario_runs(cls):
+    """The test's helper and the scenario factory build the same law: same terms, same
+    torque at a tick away from the equilibrium (with friction compensation)."""
+    a = make_controller(KIND[cls](friction_compensation=True), CUBE)
+    b = make_law(cls, friction_compensation=True)
+    assert type(a) is cls
+    assert (a.gains, a.period, a.torque_limit, a.fall_limit, a.friction) == (
+        b.gains, b.period, b.torque_limit, b.fall_limit, b.friction)
+    np.testing.assert_array_equal(a.q_ref, b.q_ref)
+    u = law_inputs(corner_rotation(CUBE, 3.0).ToQuaternion().wxyz(), [0.1, 0.2, -0.1],
+                   [0.3, 0.0, -0.2], [100.0, -20.0, 5.0])
+    np.testing.assert_array_equal(one_tick(a, u), one_tick(b, u))
 
 
 def test_inertia_equals_the_plant_mass_matrix():
     """In body-frame velocities [w_B; w_w] the plant's mass matrix is
     [[I_O, I_w], [I_w, I_w]]: the controller's I_O and I_w (so Ibar_c = I_O - I_w)."""
-    diagram, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball", time_step=0.0,
-                                                          joint_damping=False))
+    diagram, cube = ball_cube(0.0, joint_damping=False)
     plant = cube.plant
     context = plant.CreateDefaultContext()
-    m = CubeModel.from_robot(ROBOT)
+    m = CubeModel.from_robot(SPEC)
     for rpy in ([0.3, -0.2, 1.0], [0.785, -0.615, -0.262], [-1.0, 0.4, 2.5]):
         x = np.zeros(12)
         x[:3] = rpy
@@ -290,7 +297,7 @@ def test_inertia_equals_the_plant_mass_matrix():
 
 
 def test_ball_joint_velocity_is_world_angular_velocity():
-    diagram, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball", time_step=0.0))
+    diagram, cube = ball_cube(0.0)
     plant = cube.plant
     context = plant.CreateDefaultContext()
     x = np.concatenate([[0.3, -0.5, 1.2, 0, 0, 0], [0.7, -0.2, 1.5, 3.0, 4.0, 5.0]])
@@ -302,18 +309,21 @@ def test_ball_joint_velocity_is_world_angular_velocity():
     np.testing.assert_allclose(R_WB.matrix() @ w_B, w_W, atol=1e-14)
     np.testing.assert_allclose(abs(R_WB.ToQuaternion().wxyz() @ q), 1.0, atol=1e-14)
     np.testing.assert_array_equal(w_w, [3.0, 4.0, 5.0])
+    # The true-state law the closed loops run gives the same four inputs.
+    truth = TrueState.of(cube).output(np.zeros(0), {"plant_state": x}, 0.0)
+    for got, want in zip(truth, (q, w_B, th_w, w_w)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
 
 
 def test_gravity_term_equals_plant_gravity_generalized_forces():
     """The gravity torque the law compensates, at several orientations, against Drake's
     CalcGravityGeneralizedForces on the ball pivot (world-frame torque about O, since
     the joint's velocities are w_W), mapped to the body frame."""
-    diagram, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball", time_step=0.0,
-                                                          joint_damping=False))
+    diagram, cube = ball_cube(0.0, joint_damping=False)
     plant = cube.plant
     context = plant.CreateDefaultContext()
-    c = FeedbackLinearization(ROBOT, friction_compensation=False)
-    c.gains = FlGains(0.0, 0.0, 0.0, 0.0)  # leave only the compensation terms
+    # gains zero: leave only the compensation terms
+    c = make_law(FeedbackLinearization, gains=FlGains(0.0, 0.0, 0.0, 0.0), friction_compensation=False)
     ref = c.reference_at(0.0)
     rng = np.random.default_rng(3)
     for rpy in [RollPitchYaw(equilibrium_pose(cube, "corner").rotation()).vector(),
@@ -335,7 +345,7 @@ def test_paper003_gravity_term_is_twice_the_plant():
     of R_WB) and Table 1's masses, is -2 times the plant's gravity torque."""
     mbar_c = USP["m_s"] + 2 * USP["m_w"]
     Gamma = np.array([[1, 1, -1, 0], [1, -1, 0, 1], [-1, 0, -1, 1], [0, 1, 1, 1]], float)
-    m = CubeModel.from_robot(ROBOT)
+    m = CubeModel.from_robot(SPEC)
 
     def G_of(q):  # eq. (17)
         qv = q[1:]
@@ -357,12 +367,11 @@ def test_feedback_linearization_is_exact_on_the_plant():
     """With the FL torque applied, the plant's body angular acceleration is u (eq. 100),
     at states away from the equilibrium with spinning wheels.  The wheels accelerate at
     I_w^-1 tau - u (relative speeds), not at eq. (75)'s I_w^-1 tau."""
-    diagram, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball", time_step=0.0,
-                                                          joint_damping=False))
+    diagram, cube = ball_cube(0.0, joint_damping=False)
     plant = cube.plant
     root = diagram.CreateDefaultContext()
     context = plant.GetMyMutableContextFromRoot(root)
-    c = FeedbackLinearization(ROBOT, friction_compensation=False, yaw_reference=SinusoidalYaw())
+    c = make_law(FeedbackLinearization, friction_compensation=False, yaw_reference=SinusoidalYaw())
     m = c.model
     x_eq = np.concatenate([RollPitchYaw(equilibrium_pose(cube, "corner").rotation()).vector(),
                            np.zeros(9)])
@@ -391,11 +400,12 @@ def test_feedback_linearization_is_exact_on_the_plant():
 def test_friction_compensation_is_eq76():
     f = load_robot(ROBOT).wheel_friction
     w = np.array([100.0, -20.0, 0.0])
+    # eq. (76) as printed: sign(w) (tau_c + b_w |w| + c_d w^2)
     expected = np.array([1, -1, 0]) * (f.coulomb + f.viscous * np.abs(w) + f.drag * w**2)
     np.testing.assert_allclose(wheel_friction_torque(w, f), expected, rtol=1e-15)
-    on = FeedbackLinearization(ROBOT)
-    off = FeedbackLinearization(ROBOT, friction_compensation=False)
-    q = corner_rotation(build_cube_diagram(ROBOT, PlantConfig(pivot="ball"))[1], 3.0).ToQuaternion().wxyz()
+    on = make_law(FeedbackLinearization, friction_compensation=True)
+    off = make_law(FeedbackLinearization, friction_compensation=False)
+    q = corner_rotation(CUBE, 3.0).ToQuaternion().wxyz()
     args = (q, np.array([0.1, 0.2, -0.1]), np.zeros(3), w, on.reference_at(0.0))
     np.testing.assert_allclose(on.torque_law(*args) - off.torque_law(*args), expected, atol=1e-15)
 
@@ -411,12 +421,11 @@ def test_closed_loop_poles_are_the_designed_ones(cls, corner_lin):
     zero: the vertical angular momentum, which no wheel torque changes, and its integral.
     The same holds (stable but for the double 1) for the ZOH loop at the 5 ms period."""
     lin = corner_lin
-    _, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball", time_step=0.0,
-                                                    joint_damping=False))
-    c = cls(ROBOT, yaw_from_first_sample=False, friction_compensation=False)
+    _, cube = ball_cube(0.0, joint_damping=False)
+    c = make_law(cls, yaw_from_first_sample=False, friction_compensation=False)
     K = torque_jacobian(c, cube, lin.x0)
     ev = np.linalg.eigvals(lin.A + lin.B @ K)
-    design = designed_roll_pitch_poles(c.zeta, c.omega_n, c.alpha)
+    design = designed_roll_pitch_poles(math.sqrt(2) / 2, c.model.corner_pole, 0.2)
     matched, rest = match_poles(ev, np.concatenate([design, design]))
     np.testing.assert_allclose(matched, np.concatenate([design, design]),
                                rtol=0, atol=0.01 * np.min(np.abs(design)))
@@ -438,10 +447,10 @@ def test_closed_loop_poles_are_the_designed_ones(cls, corner_lin):
 
 
 def test_euler_pd_is_the_linearization_of_fl(corner_lin):
-    _, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball", time_step=0.0))
+    _, cube = ball_cube(0.0)
     kw = dict(yaw_from_first_sample=False, friction_compensation=False)
-    K_fl = torque_jacobian(FeedbackLinearization(ROBOT, **kw), cube, corner_lin.x0)
-    K_pd = torque_jacobian(EulerPd(ROBOT, **kw), cube, corner_lin.x0)
+    K_fl = torque_jacobian(make_law(FeedbackLinearization, **kw), cube, corner_lin.x0)
+    K_pd = torque_jacobian(make_law(EulerPd, **kw), cube, corner_lin.x0)
     np.testing.assert_allclose(K_pd, K_fl, rtol=0, atol=1e-6 * np.max(np.abs(K_fl)))
 
 
@@ -452,9 +461,10 @@ def test_euler_pd_is_the_linearization_of_fl(corner_lin):
 def test_exp1_release_10deg_settles(cls):
     """Paper 003 Exp. 1: released 10 deg from the corner, the cube settles in under 1 s and
     the wheel speeds decay in ~5 s.  Measured (drake 1.51 and 1.58): FL settles
-    (|w| < 0.05 rad/s) at 0.905 s, wheels below 5 % of their 182 rad/s peak at 3.81 s;
-    EulerPd 0.885 s and 4.42 s (181 rad/s)."""
-    r = simulate(cls(ROBOT), 6.0, tilt_deg=10.0)
+    (|w| < 0.05 rad/s) at 0.905 s, wheels below 5 % of their 182 rad/s peak at 3.805 s;
+    EulerPd 0.885 s and 4.41 s (181 rad/s).  (Tilted about the horizontal axis
+    (1, 0.4, 0), not the scenario's world x: both roll and pitch are excited.)"""
+    r = simulate(corner_scenario(cls, 6.0), rotation=corner_rotation(CUBE, 10.0))
     assert r.tilt_deg[0] == pytest.approx(10.0, abs=1e-6)
     settle = time_after_which(r.t, np.linalg.norm(r.w, axis=1), 0.05)
     wheel = np.max(np.abs(r.w_w), axis=1)
@@ -467,25 +477,25 @@ def test_exp1_release_10deg_settles(cls):
     assert not r.fallen.any()
 
 
-@pytest.mark.parametrize("cls, peak_deg", [(FeedbackLinearization, 5.47), (EulerPd, 3.86)])
+@pytest.mark.parametrize("cls, peak_deg", [(FeedbackLinearization, 5.45), (EulerPd, 3.86)])
 def test_exp3_disturbance_02Nm_02s_on_x_and_y_motors(cls, peak_deg):
     """Paper 003 Exp. 3: 0.2 N m for 0.2 s added on the x and y motors.  The paper's
     linear controller did not recover; on this plant with the true state both do.
-    Measured peak tilt: FL 5.47 deg, EulerPd 3.86 deg."""
-    r = simulate(cls(ROBOT), 3.0, pulse=(0.5, 0.2, np.array([0.2, 0.2, 0.0])))
+    Measured peak tilt: FL 5.45 deg, EulerPd 3.86 deg."""
+    r = simulate(corner_scenario(cls, 3.0, disturbance=(0.5, 0.2, [0.2, 0.2, 0.0])))
     assert r.tilt_deg.max() == pytest.approx(peak_deg, abs=0.5)
     assert r.tilt_deg[-1] < 0.5
     assert not r.fallen.any()
 
 
 def test_exp3_larger_disturbance_separates_fl_from_pd():
-    """At 0.5 N m for 0.2 s FL recovers (peak tilt 25.7 deg) and EulerPd falls: the
+    """At 0.5 N m for 0.2 s FL recovers (peak tilt 26.4 deg) and EulerPd falls: the
     paper's conclusion, at a larger disturbance than its 0.2 N m."""
-    pulse = (0.5, 0.2, np.array([0.5, 0.5, 0.0]))
-    fl = simulate(FeedbackLinearization(ROBOT), 3.0, pulse=pulse)
+    pulse = (0.5, 0.2, [0.5, 0.5, 0.0])
+    fl = simulate(corner_scenario(FeedbackLinearization, 3.0, disturbance=pulse))
     assert 15.0 < fl.tilt_deg.max() < 35.0
     assert fl.tilt_deg[-1] < 2.0 and not fl.fallen.any()
-    pd = simulate(EulerPd(ROBOT), 3.0, pulse=pulse)
+    pd = simulate(corner_scenario(EulerPd, 3.0, disturbance=pulse))
     assert pd.fallen[-1] == 1.0
     assert np.all(pd.tau[-1] == 0.0)
 
@@ -494,16 +504,29 @@ def test_exp2_sinusoidal_yaw_reference():
     """Paper 003 Exp. 2: a 30 deg, 0.2 Hz yaw reference about the vertical, from an
     initial yaw of 40 deg (the first sample sets the reference's yaw).  Measured: yaw
     error <= 1.48 deg (the start, where the sine asks for full speed from rest), 0.29 deg
-    after 1 s; wheel speeds <= 14.0 rad/s, no growth from one period to the next."""
-    r = simulate(FeedbackLinearization(ROBOT, yaw_reference=SinusoidalYaw(math.radians(30), 0.2)),
-                 10.0, yaw=0.7)
-    ref_yaw0 = yaw_twist(quat_multiply(r.q_ref[0], quat_conj(FeedbackLinearization(ROBOT).q_ref)))
+    after 1 s; wheel speeds <= 14.0 rad/s, no growth from one period to the next.
+
+    The reference is the law's: its latched yaw and start time read from the controller's
+    state at the end (one LawSystem per law, ``form="laws"``), q_ref(t) from
+    ``reference_at``, checked against the system's ``reference_quaternion`` output."""
+    s = corner_scenario(FeedbackLinearization, 10.0, yaw_amplitude_deg=30.0, yaw_frequency_hz=0.2)
+    r = simulate(s, rotation=corner_rotation(CUBE, yaw=0.7), form="laws")
+    law = r.sd.controller
+    assert law.yaw_reference == SinusoidalYaw(math.radians(30), 0.2)
+    port = r.sd.ports[f"{law.name}.reference_quaternion"]
+    system_context = port.get_system().GetMyContextFromRoot(r.context)
+    latched, yaw0, t0 = system_context.get_discrete_state(0).CopyToVector()[latch_indices(law)]
+    assert latched == 1.0 and t0 == 0.0
+    q_ref = np.array([law.reference_at(t, yaw0, t0).q for t in r.t])
+    np.testing.assert_allclose(port.Eval(system_context), law.reference_at(r.t[-1], yaw0, t0).q,
+                               rtol=0, atol=1e-15)
+    ref_yaw0 = yaw_twist(quat_multiply(q_ref[0], quat_conj(law.q_ref)))
     assert ref_yaw0 == pytest.approx(0.7, abs=1e-9)
-    err = np.degrees([yaw_twist(quat_multiply(q, quat_conj(qr))) for q, qr in zip(r.q, r.q_ref)])
+    err = np.degrees([yaw_twist(quat_multiply(q, quat_conj(qr))) for q, qr in zip(r.q, q_ref)])
     assert np.max(np.abs(err)) < 2.5
     assert np.max(np.abs(err[r.t > 1.0])) < 0.6
     # the reference did move the body: 30 deg each way
-    body_yaw = np.degrees([yaw_twist(quat_multiply(q, quat_conj(r.q_ref[0]))) for q in r.q])
+    body_yaw = np.degrees([yaw_twist(quat_multiply(q, quat_conj(q_ref[0]))) for q in r.q])
     assert body_yaw.max() == pytest.approx(30.0, abs=1.0)
     assert body_yaw.min() == pytest.approx(-30.0, abs=1.0)
     wheel = np.max(np.abs(r.w_w), axis=1)
@@ -517,17 +540,18 @@ def test_exp2_sinusoidal_yaw_reference():
 # ------------------------------------------------------------ the discrete system
 
 
-def _controller_alone(c, q, w=np.zeros(3), th_w=np.zeros(3), w_w=np.zeros(3)):
-    simulator = Simulator(c)
+def _controller_alone(law, q, w=np.zeros(3), th_w=np.zeros(3), w_w=np.zeros(3)):
+    """The law as one Drake system (``LawSystem``), its inputs fixed."""
+    system = LawSystem(law)
+    simulator = Simulator(system)
     context = simulator.get_mutable_context()
-    for i, v in enumerate((q, w, th_w, w_w)):
-        c.get_input_port(i).FixValue(context, v)
-    return simulator, context
+    for name, v in law_inputs(q, w, th_w, w_w).items():
+        system.GetInputPort(name).FixValue(context, v)
+    return system, simulator, context
 
 
 def _corner_q(tilt_deg=0.0, yaw=0.0, axis=(1.0, 0.4, 0.0)):
-    _, cube = build_cube_diagram(ROBOT, PlantConfig(pivot="ball"))
-    return corner_rotation(cube, tilt_deg, axis, yaw).ToQuaternion().wxyz()
+    return corner_rotation(CUBE, tilt_deg, axis, yaw).ToQuaternion().wxyz()
 
 
 def test_yaw_from_first_sample():
@@ -535,115 +559,138 @@ def test_yaw_from_first_sample():
     first sample's yaw and no torque is needed; without it the controller turns the cube."""
     q = _corner_q(yaw=0.7)
     for cls in CONTROLLERS:
-        c = cls(ROBOT)
-        simulator, context = _controller_alone(c, q)
+        c = make_law(cls)
+        system, simulator, context = _controller_alone(c, q)
         simulator.AdvanceTo(0.02)
-        assert np.max(np.abs(c.GetOutputPort("torque").Eval(context))) < 1e-12
-        c2 = cls(ROBOT, yaw_from_first_sample=False)
-        simulator, context = _controller_alone(c2, q)
+        assert np.max(np.abs(system.GetOutputPort("torque").Eval(context))) < 1e-12
+        c2 = make_law(cls, yaw_from_first_sample=False)
+        system, simulator, context = _controller_alone(c2, q)
         simulator.AdvanceTo(0.02)
-        assert np.max(np.abs(c2.GetOutputPort("torque").Eval(context))) > 0.1
-        # ... unless the reference's yaw is set by hand
-        c3 = cls(ROBOT, yaw_from_first_sample=False)
-        simulator, context = _controller_alone(c3, q)
-        c3.set_reference_yaw(context, 0.7)
+        assert np.max(np.abs(system.GetOutputPort("torque").Eval(context))) > 0.1
+        # ... unless the reference's yaw is set by hand (the latch in the law's state)
+        c3 = make_law(cls, yaw_from_first_sample=False)
+        system, simulator, context = _controller_alone(c3, q)
+        x = c3.initial_state()
+        x[latch_indices(c3)] = [1.0, 0.7, 0.0]
+        context.SetDiscreteState(0, x)
         simulator.AdvanceTo(0.02)
-        assert np.max(np.abs(c3.GetOutputPort("torque").Eval(context))) < 1e-12
+        assert np.max(np.abs(system.GetOutputPort("torque").Eval(context))) < 1e-12
 
 
 def test_torque_is_held_between_ticks():
-    c = FeedbackLinearization(ROBOT)
-    simulator, context = _controller_alone(c, _corner_q())
+    c = make_law(FeedbackLinearization)
+    system, simulator, context = _controller_alone(c, _corner_q())
     simulator.Initialize()  # the initialization tick latches the reference at t = 0
-    c.get_input_port(0).FixValue(context, _corner_q(2.0))
+    quaternion = system.GetInputPort("quaternion")
+    quaternion.FixValue(context, _corner_q(2.0))
     simulator.AdvanceTo(0.0051)  # the tick at 5 ms samples the 2 deg tilt
-    held = c.GetOutputPort("torque").Eval(context).copy()
+    held = system.GetOutputPort("torque").Eval(context).copy()
     assert np.max(np.abs(held)) > 0.01
-    c.get_input_port(0).FixValue(context, _corner_q(4.0))
+    quaternion.FixValue(context, _corner_q(4.0))
     simulator.AdvanceTo(0.0099)
-    np.testing.assert_array_equal(c.GetOutputPort("torque").Eval(context), held)
+    np.testing.assert_array_equal(system.GetOutputPort("torque").Eval(context), held)
     simulator.AdvanceTo(0.0101)
-    assert np.max(np.abs(c.GetOutputPort("torque").Eval(context) - held)) > 0.01
+    assert np.max(np.abs(system.GetOutputPort("torque").Eval(context) - held)) > 0.01
 
 
 @pytest.mark.parametrize("cls", CONTROLLERS)
 def test_saturation(cls):
     q = _corner_q(15.0)
-    c = cls(ROBOT, friction_compensation=False)
-    raw = c.torque_law(q, np.array([2.0, -1.0, 0.5]), np.zeros(3), np.zeros(3), c.reference_at(0.0))
+    w = np.array([2.0, -1.0, 0.5])
+    c = make_law(cls, friction_compensation=False)
+    raw = c.torque_law(q, w, np.zeros(3), np.zeros(3), c.reference_at(0.0))
     assert np.max(np.abs(raw)) > 0.5
-    simulator, context = _controller_alone(c, q, w=np.array([2.0, -1.0, 0.5]))
-    simulator.AdvanceTo(0.001)
-    tau = c.GetOutputPort("torque").Eval(context)
+    tau, fallen, _ = c.output(one_tick(c, law_inputs(q, w)), {}, 0.0)
     np.testing.assert_allclose(tau, np.clip(raw, -0.5, 0.5), atol=1e-12)
     assert np.max(np.abs(tau)) == 0.5
-    c = cls(ROBOT, torque_limit=0.1, friction_compensation=False)
-    simulator, context = _controller_alone(c, q)
-    simulator.AdvanceTo(0.001)
-    assert np.max(np.abs(c.GetOutputPort("torque").Eval(context))) == pytest.approx(0.1)
+    assert fallen[0] == 0.0
+    c = make_law(cls, torque_limit=0.1, friction_compensation=False)
+    tau = c.output(one_tick(c, law_inputs(q)), {}, 0.0)[0]
+    assert np.max(np.abs(tau)) == pytest.approx(0.1)
 
 
 @pytest.mark.parametrize("cls", CONTROLLERS)
 def test_bad_sample_gives_zero_torque(cls):
-    c = cls(ROBOT)
-    simulator, context = _controller_alone(c, _corner_q(5.0))
+    c = make_law(cls)
+    system, simulator, context = _controller_alone(c, _corner_q(5.0))
+    torque, fallen = system.GetOutputPort("torque"), system.GetOutputPort("fallen")
     simulator.AdvanceTo(0.001)
-    assert np.max(np.abs(c.GetOutputPort("torque").Eval(context))) > 0.01
-    c.get_input_port(1).FixValue(context, [math.nan, 0.0, 0.0])
+    assert np.max(np.abs(torque.Eval(context))) > 0.01
+    system.GetInputPort("angular_velocity").FixValue(context, [math.nan, 0.0, 0.0])
     simulator.AdvanceTo(0.006)
-    np.testing.assert_array_equal(c.GetOutputPort("torque").Eval(context), np.zeros(3))
-    c.get_input_port(1).FixValue(context, np.zeros(3))
-    c.get_input_port(0).FixValue(context, np.zeros(4))
+    np.testing.assert_array_equal(torque.Eval(context), np.zeros(3))
+    system.GetInputPort("angular_velocity").FixValue(context, np.zeros(3))
+    system.GetInputPort("quaternion").FixValue(context, np.zeros(4))
     simulator.AdvanceTo(0.011)
-    np.testing.assert_array_equal(c.GetOutputPort("torque").Eval(context), np.zeros(3))
-    assert c.GetOutputPort("fallen").Eval(context)[0] == 0.0
+    np.testing.assert_array_equal(torque.Eval(context), np.zeros(3))
+    assert fallen.Eval(context)[0] == 0.0
 
 
 @pytest.mark.parametrize("cls", CONTROLLERS)
 def test_fall_detector_latches(cls):
-    c = cls(ROBOT)
-    simulator, context = _controller_alone(c, _corner_q(0.0))
+    c = make_law(cls)
+    system, simulator, context = _controller_alone(c, _corner_q(0.0))
+    torque, fallen = system.GetOutputPort("torque"), system.GetOutputPort("fallen")
+    quaternion = system.GetInputPort("quaternion")
     simulator.Initialize()
-    c.get_input_port(0).FixValue(context, _corner_q(35.0))  # inside the 39 deg limit
+    quaternion.FixValue(context, _corner_q(35.0))  # inside the 39 deg limit
     simulator.AdvanceTo(0.011)
-    assert c.GetOutputPort("fallen").Eval(context)[0] == 0.0
-    assert np.max(np.abs(c.GetOutputPort("torque").Eval(context))) > 0.1
-    c.get_input_port(0).FixValue(context, _corner_q(40.0))  # beyond it
+    assert fallen.Eval(context)[0] == 0.0
+    assert np.max(np.abs(torque.Eval(context))) > 0.1
+    quaternion.FixValue(context, _corner_q(40.0))  # beyond it
     simulator.AdvanceTo(0.021)
-    assert c.GetOutputPort("fallen").Eval(context)[0] == 1.0
-    np.testing.assert_array_equal(c.GetOutputPort("torque").Eval(context), np.zeros(3))
-    c.get_input_port(0).FixValue(context, _corner_q(1.0))  # back up: stays off
+    assert fallen.Eval(context)[0] == 1.0
+    np.testing.assert_array_equal(torque.Eval(context), np.zeros(3))
+    quaternion.FixValue(context, _corner_q(1.0))  # back up: stays off
     simulator.AdvanceTo(0.1)
-    assert c.GetOutputPort("fallen").Eval(context)[0] == 1.0
-    np.testing.assert_array_equal(c.GetOutputPort("torque").Eval(context), np.zeros(3))
+    assert fallen.Eval(context)[0] == 1.0
+    np.testing.assert_array_equal(torque.Eval(context), np.zeros(3))
     # the tilt is measured from the reference, whatever the yaw
-    c2 = cls(ROBOT, fall_limit=math.radians(10.0))
-    simulator, context = _controller_alone(c2, _corner_q(12.0, yaw=2.0))
-    simulator.AdvanceTo(0.001)
-    assert c2.GetOutputPort("fallen").Eval(context)[0] == 1.0
+    c2 = make_law(cls, fall_limit=math.radians(10.0))
+    x = one_tick(c2, law_inputs(_corner_q(12.0, yaw=2.0)))
+    assert c2.output(x, {}, 0.0)[1][0] == 1.0
+    internal = x[c2.num_wheels + 1:]
+    assert c2.tilt(internal, (_corner_q(12.0, yaw=2.0),), 0.0) == pytest.approx(math.radians(12.0))
 
 
 @pytest.mark.parametrize("cls", CONTROLLERS)
 @pytest.mark.parametrize("name, value", [
-    ("zeta", 0.0), ("zeta", -0.5), ("omega_n", 0.0), ("omega_n", -8.0),
+    ("zeta", 0.0), ("zeta", -0.5), ("omega_n", -8.0),
     ("alpha", -0.1), ("period", 0.0), ("period", -0.005), ("zeta", math.nan),
 ])
 def test_bad_parameters_raise(cls, name, value):
-    with pytest.raises(ValueError, match=rf"^{name}: {value!r}"):
-        cls(ROBOT, **{name: value})
+    """Through the scenario's kind and factory; the law's own checks prefix the law's
+    name (``controller_feedback_linearization: period: 0.0 ...``)."""
+    with pytest.raises(ValueError, match=rf"(^|: ){name}: {value!r}"):
+        make_controller(KIND[cls](**{name: value}), CUBE)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_omega_n_zero_is_the_plant_pole(cls):
+    """omega_n = 0 (a scenario's default) is not an error but the plant's corner pole."""
+    c = make_controller(KIND[cls](omega_n=0.0), CUBE)
+    m = c.model
+    assert c.gains == make_controller(KIND[cls](omega_n=m.corner_pole), CUBE).gains
+    assert c.gains == fl_gains(math.sqrt(2) / 2, m.corner_pole, 0.2, m.gamma, m.delta)
 
 
 def test_bad_reference_and_limits_raise():
-    with pytest.raises(ValueError, match="reference"):
-        FeedbackLinearization(ROBOT, reference="edge")
-    with pytest.raises(ValueError, match="reference"):
-        FeedbackLinearization(ROBOT, reference=[0, 0, 0, 0])
+    model = CubeModel.from_robot(SPEC)
+    gains = design_gains(model)
+    for bad in ([0, 0, 0, 0], [1.0, 0.0, 0.0], [math.nan, 0.0, 0.0, 1.0]):
+        with pytest.raises(LawError, match="reference"):
+            FeedbackLinearization(model, gains, bad)
+    with pytest.raises(ValueError):
+        FeedbackLinearization(model, gains, "edge")  # not a quaternion
     with pytest.raises(ValueError, match="torque_limit"):
-        FeedbackLinearization(ROBOT, torque_limit=0.0)
+        make_law(FeedbackLinearization, torque_limit=0.0)
     with pytest.raises(ValueError, match="fall_limit"):
-        FeedbackLinearization(ROBOT, fall_limit=-1.0)
+        make_law(FeedbackLinearization, fall_limit=-1.0)
+    with pytest.raises(ValueError, match="fall_limit"):
+        make_controller(kinds.FeedbackLinearization(fall_limit_deg=-1.0), CUBE)
     with pytest.raises(ValueError, match="yaw_reference.frequency"):
         SinusoidalYaw(0.5, 0.0)
-    with pytest.raises(ValueError, match="wheel axes"):
-        FeedbackLinearization("cube1d")
-    FeedbackLinearization(ROBOT, alpha=0.0)  # alpha = 0 is eq. (125): allowed
+    with pytest.raises(ReducedModelError, match="wheel axes"):
+        make_controller(kinds.FeedbackLinearization(),
+                        build_cube_diagram(load_robot("cube1d"), PlantConfig.of("ball"))[1])
+    make_law(FeedbackLinearization, alpha=0.0)  # alpha = 0 is eq. (125): allowed

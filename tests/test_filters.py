@@ -1,5 +1,6 @@
-"""Discrete filters (cubli_drake.filters): paper 000 eq. (21), frequency response measured
-on the Drake systems, timing, channels, steady-state start and input validation."""
+"""Discrete filters (cubli_drake.laws.filters): paper 000 eq. (21), frequency response
+measured on the law run as a Drake system (LawSystem), timing, channels, steady-state
+start, bit-identity with Drake's LinearSystem after a ZeroOrderHold, input validation."""
 
 import math
 
@@ -8,16 +9,24 @@ import pytest
 import scipy.signal
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LinearSystem,
+    LogVectorOutput,
+    Sine,
+    TrajectorySource,
+    ZeroOrderHold,
+)
+from pydrake.trajectories import PiecewisePolynomial
 
-from cubli_drake.filters import (
+from cubli_drake.laws.filters import (
+    LinearFilter,
+    butterworth,
     design_butterworth,
     design_lowpass_first_order,
-    make_butterworth,
-    make_filter,
-    make_lowpass_first_order,
-    set_steady_state,
+    lowpass_first_order,
 )
+from cubli_drake.systems import LawSystem
 
 FS = 200.0  # Hz, paper 000 section 3.4
 T = 1.0 / FS
@@ -29,18 +38,19 @@ PAPER_BWF_A = [1.0, -0.369, 0.196]
 PAPER_LPF_ALPHA = 0.4424  # y[k] = 0.4424 u[k] + 0.5576 y[k-1] (the printed 1/(0.4424 z + 0.5576) is unstable)
 
 
-def simulate(filt, source, n_samples, setup=None):
-    """Run source -> filt, log y every T; returns (times, data) with n_samples columns."""
+def simulate(law, source, n_samples, u0=None):
+    """Run source -> LawSystem(law), log y every T; returns (times, data) with n_samples
+    columns.  ``u0``: start the filter at rest on that input (``law.steady_state``)."""
     builder = DiagramBuilder()
     src = builder.AddSystem(source)
-    builder.AddSystem(filt)
-    builder.Connect(src.get_output_port(0), filt.get_input_port(0))
+    filt = builder.AddSystem(LawSystem(law))
+    builder.Connect(src.get_output_port(0), filt.GetInputPort("u"))
     logger = LogVectorOutput(filt.GetOutputPort("y"), builder, publish_period=T)
     diagram = builder.Build()
     sim = Simulator(diagram)
     context = sim.get_mutable_context()
-    if setup is not None:
-        setup(filt, context)
+    if u0 is not None:
+        filt.GetMyMutableContextFromRoot(context).SetDiscreteState(law.steady_state(u0))
     sim.AdvanceTo((n_samples - 0.5) * T)
     log = logger.FindLog(context)
     assert log.sample_times().size == n_samples
@@ -116,10 +126,12 @@ def test_no_standard_single_tap_design_gives_0_4424():
 
 def test_paper_lpf_as_printed_is_rejected_as_unstable():
     with pytest.raises(ValueError, match=r"a: .*poles \[-1\.26.*outside the unit circle"):
-        make_filter([1.0], [0.4424, 0.5576], FS)
+        LinearFilter([1.0], [0.4424, 0.5576], FS)
     # Read as intended it is a stable, unit-DC-gain low pass.
-    filt = make_filter([PAPER_LPF_ALPHA], [1.0, PAPER_LPF_ALPHA - 1.0], FS)
-    assert filt.GetOutputPort("y").size() == 1
+    filt = LinearFilter([PAPER_LPF_ALPHA], [1.0, PAPER_LPF_ALPHA - 1.0], FS)
+    assert LawSystem(filt).GetOutputPort("y").size() == 1
+    x0 = filt.steady_state(1.0)
+    assert filt.output(x0, {}, 0.0)[0] == pytest.approx([1.0], abs=1e-12)
 
 
 def test_designs_have_unit_dc_gain_and_3db_at_cutoff():
@@ -139,18 +151,18 @@ def test_designs_have_unit_dc_gain_and_3db_at_cutoff():
         assert 20 * np.log10(abs(h[0])) == pytest.approx(MINUS_3DB, abs=1e-9)
 
 
-# --- the Drake systems: frequency response measured by simulation ---------------
+# --- the law in a Drake diagram: frequency response measured by simulation -------
 
 
 CASES = {
-    "butterworth2_40Hz": (lambda n: make_butterworth(40.0, FS, size=n), design_butterworth(40.0, FS), 40.0),
+    "butterworth2_40Hz": (lambda n: butterworth(40.0, FS, size=n), design_butterworth(40.0, FS), 40.0),
     "lowpass1_bilinear_25Hz": (
-        lambda n: make_lowpass_first_order(25.0, FS, size=n),
+        lambda n: lowpass_first_order(25.0, FS, size=n),
         design_lowpass_first_order(25.0, FS),
         25.0,
     ),
     "lowpass1_rc_25Hz": (
-        lambda n: make_lowpass_first_order(25.0, FS, size=n, method="rc"),
+        lambda n: lowpass_first_order(25.0, FS, size=n, method="rc"),
         design_lowpass_first_order(25.0, FS, method="rc"),
         25.0,
     ),
@@ -163,7 +175,7 @@ def test_measured_frequency_response_matches_design(case):
     freqs = np.array([1.0, 10.0, fc, 50.0, 75.0, 95.0])  # Hz, one channel each
     source, _ = sines(freqs)
     filt = make(len(freqs))
-    assert filt.get_name() == case
+    assert filt.name == case and LawSystem(filt).get_name() == case
     t, y = simulate(filt, source, n_samples=400)
     steady = slice(100, None)  # poles |z| <= 0.56: the start-up transient is < 1e-25 by then
     measured = np.array([fitted_amplitude(t[steady], y[i, steady], f) for i, f in enumerate(freqs)])
@@ -177,7 +189,7 @@ def test_measured_frequency_response_matches_design(case):
 
 
 def test_dc_gain_is_one_from_zero_state():
-    filt = make_butterworth(40.0, FS, size=2)
+    filt = butterworth(40.0, FS, size=2)
     t, y = simulate(filt, ConstantVectorSource([2.0, -0.5]), n_samples=60)
     np.testing.assert_allclose(y[:, -1], [2.0, -0.5], atol=1e-12)
     np.testing.assert_allclose(y[:, 0], 0.0)  # zero initial state: a start-up transient
@@ -209,7 +221,7 @@ def test_timing_state_update_and_feedthrough_see_the_same_sample(case):
 def test_timing_coefficients_in_powers_of_z_inverse(b, a):
     """(b, a) of unequal length mean what lfilter means (tf2ss alone would pad b at the front)."""
     source, u_of_t = sines([13.0], phases=[0.3])
-    t, y = simulate(make_filter(b, a, FS), source, n_samples=30)
+    t, y = simulate(LinearFilter(b, a, FS), source, n_samples=30)
     np.testing.assert_allclose(y[0, 1:], scipy.signal.lfilter(b, a, u_of_t(t)[0])[:-1], atol=1e-12)
 
 
@@ -218,7 +230,7 @@ def test_timing_output_is_held_between_samples():
     builder = DiagramBuilder()
     source, u_of_t = sines([13.0], phases=[0.3])
     src = builder.AddSystem(source)
-    filt = builder.AddSystem(make_filter(b, a, FS))
+    filt = builder.AddSystem(LawSystem(LinearFilter(b, a, FS)))
     builder.Connect(src.get_output_port(0), filt.get_input_port(0))
     diagram = builder.Build()
     sim = Simulator(diagram)
@@ -231,11 +243,18 @@ def test_timing_output_is_held_between_samples():
             assert y[0] == pytest.approx(expected[k], abs=1e-12), (k, frac)
 
 
-def test_timing_without_hold_has_no_delay_at_the_samples():
-    b, a = design_butterworth(40.0, FS)
-    source, u_of_t = sines([13.0], phases=[0.3])
-    t, y = simulate(make_filter(b, a, FS, hold_input=False), source, n_samples=40)
-    np.testing.assert_allclose(y[0], scipy.signal.lfilter(b, a, u_of_t(t)[0]), atol=1e-12)
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_timing_the_law_stepped_by_hand_is_lfilter_with_no_delay(case):
+    """The law alone, no Drake: after the tick that takes u[k] its output is y[k]
+    (the sample delay above is the consumer's, one tick later)."""
+    make, (b, a), _ = CASES[case]
+    law = make(1)
+    u = np.sin(2 * np.pi * 13.0 * np.arange(40) * T + 0.3)
+    x, y = law.initial_state(), []
+    for k, uk in enumerate(u):
+        x = law.update(x, {"u": np.array([uk])}, k * T)
+        y.append(law.output(x, {}, k * T)[0][0])
+    np.testing.assert_allclose(y, scipy.signal.lfilter(b, a, u), atol=1e-12)
 
 
 # --- channels, structure ---------------------------------------------------------
@@ -245,55 +264,121 @@ def test_channels_are_independent():
     b, a = design_butterworth(40.0, FS)
     freqs, amps, phases = [3.0, 31.0, 77.0], [1.0, 0.2, 5.0], [0.0, 1.0, -2.0]
     source, u_of_t = sines(freqs, amps, phases)
-    t, y = simulate(make_filter(b, a, FS, size=3), source, n_samples=60)
+    t, y = simulate(LinearFilter(b, a, FS, size=3), source, n_samples=60)
     u = u_of_t(t)
     for i in range(3):
         np.testing.assert_allclose(y[i, 1:], scipy.signal.lfilter(b, a, u[i])[:-1], atol=1e-12)
     # Zero on one channel stays zero while the others move.
     source, _ = sines(freqs, [1.0, 0.0, 5.0], phases)
-    t, y = simulate(make_filter(b, a, FS, size=3), source, n_samples=60)
+    t, y = simulate(LinearFilter(b, a, FS, size=3), source, n_samples=60)
     assert np.all(y[1] == 0.0) and np.max(np.abs(y[0])) > 0.5 and np.max(np.abs(y[2])) > 0.3
 
 
 def test_structure_names_ports_and_period():
-    filt = make_butterworth(40.0, FS, size=3, name="gyro_filter")
+    law = butterworth(40.0, FS, size=3, name="gyro_filter")
+    filt = LawSystem(law)
     assert filt.get_name() == "gyro_filter"
-    assert sorted(s.get_name() for s in filt.GetSystems()) == ["lti", "zoh"]
+    assert filt.num_input_ports() == 1 and filt.num_output_ports() == 1
     assert filt.get_input_port(0).get_name() == "u" and filt.GetInputPort("u").size() == 3
     assert filt.get_output_port(0).get_name() == "y" and filt.GetOutputPort("y").size() == 3
-    lti = filt.GetSubsystemByName("lti")
-    assert lti.time_period() == T
-    A = lti.A()
-    assert A.shape == (6, 6)
-    np.testing.assert_array_equal(A[:2, 2:], 0.0)  # block diagonal: channels do not mix
-    assert make_lowpass_first_order(25.0, FS).get_name() == "lowpass1_bilinear_25Hz"
-    assert sorted(s.get_name() for s in make_filter([1.0], [1.0, -0.5], FS, hold_input=False).GetSystems()) == ["lti"]
+    event = filt.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert law.period == event.period_sec() == T and event.offset_sec() == 0.0
+    # State: the held sample of each channel, then each channel's order-2 filter state.
+    assert law.A.shape == (2, 2) and law.order == 2
+    assert filt.CreateDefaultContext().get_discrete_state_vector().size() == 3 * (1 + 2)
+    assert law.state_names()[:4] == ["gyro_filter.held_0", "gyro_filter.held_1",
+                                     "gyro_filter.held_2", "gyro_filter.x0_0"]
+    assert not law.feedthrough  # y reads the held sample, not the live input
+    assert lowpass_first_order(25.0, FS).name == "lowpass1_bilinear_25Hz"
 
 
 # --- steady-state start ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("hold_input", [True, False])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_steady_state_start_has_no_transient(case, hold_input):
+def test_steady_state_start_has_no_transient(case):
     _, (b, a), _ = CASES[case]
     u0 = np.array([1.5, -0.7])
-    filt = make_filter(b, a, FS, size=2, hold_input=hold_input)
-    y0 = []
-    t, y = simulate(filt, ConstantVectorSource(u0), n_samples=30, setup=lambda f, c: y0.append(set_steady_state(f, c, u0)))
-    np.testing.assert_allclose(y0[0], u0, atol=1e-12)  # DC gain 1
+    filt = LinearFilter(b, a, FS, size=2)
+    x0 = filt.steady_state(u0)
+    np.testing.assert_array_equal(x0[:2], u0)  # the hold holds u0
+    np.testing.assert_allclose(filt.output(x0, {}, 0.0)[0], u0, atol=1e-12)  # DC gain 1
+    np.testing.assert_allclose(filt.update(x0, {"u": u0}, 0.0), x0, atol=1e-12)  # at rest
+    t, y = simulate(filt, ConstantVectorSource(u0), n_samples=30, u0=u0)
     np.testing.assert_allclose(y, np.repeat(u0[:, None], 30, axis=1), atol=1e-12)  # from the first sample
 
 
 def test_steady_state_scalar_u0_and_own_context():
-    filt = make_butterworth(40.0, FS, size=3)
+    law = butterworth(40.0, FS, size=3)
+    filt = LawSystem(law)
     context = filt.CreateDefaultContext()
-    y0 = set_steady_state(filt, context, 0.25)
-    np.testing.assert_allclose(y0, [0.25] * 3, atol=1e-12)
+    context.SetDiscreteState(law.steady_state(0.25))
+    np.testing.assert_allclose(law.output(law.steady_state(0.25), {}, 0.0)[0], [0.25] * 3, atol=1e-12)
     filt.GetInputPort("u").FixValue(context, [0.25] * 3)
     np.testing.assert_allclose(filt.GetOutputPort("y").Eval(context), [0.25] * 3, atol=1e-12)
     with pytest.raises(ValueError, match=r"u0: \[1\.0, 2\.0\] must be a scalar or 3 finite values"):
-        set_steady_state(filt, context, [1.0, 2.0])
+        law.steady_state([1.0, 2.0])
+
+
+# --- the law against Drake's LinearSystem after a ZeroOrderHold ----------------
+
+
+def zoh_linear_system(builder, law):
+    """What the filters were before they were a law: a ZeroOrderHold at the law's period
+    before one discrete LinearSystem with block-diagonal kron(I, A) etc. (the law's own
+    tf2ss realization), at the same period.  Returns (hold, lti)."""
+    eye = np.eye(law.size)
+    lti = builder.AddSystem(LinearSystem(np.kron(eye, law.A), np.kron(eye, law.B),
+                                         np.kron(eye, law.C), np.kron(eye, law.D), law.period))
+    hold = builder.AddSystem(ZeroOrderHold(law.period, law.size))
+    builder.Connect(hold.get_output_port(), lti.get_input_port())
+    return hold, lti
+
+
+@pytest.mark.parametrize("make", [
+    lambda: butterworth(40.0, FS, size=3),
+    lambda: butterworth(10.0, FS, size=2, order=4),
+    lambda: lowpass_first_order(25.0, FS, size=3),
+    lambda: lowpass_first_order(25.0, FS, size=1, method="rc"),
+    lambda: LinearFilter([1.0, 2.0, 0.5], [2.0, -0.4], FS, size=2),
+], ids=["butterworth2", "butterworth4", "lowpass1_bilinear", "lowpass1_rc", "long_b"])
+def test_law_is_bit_identical_to_drakes_zoh_and_linear_system(make):
+    """Both read one random, piecewise-constant input (changing half-way between the
+    samples, so each sample is unambiguous) from one diagram: every logged output and
+    the final states are equal to the last bit, from zero and from a steady state."""
+    law = make()
+    n_samples = 400
+    rng = np.random.default_rng(20240531)
+    values = rng.normal(scale=rng.choice([1e-3, 1.0, 1e3], size=(law.size, 1)),
+                        size=(law.size, n_samples + 1))
+    breaks = (np.arange(n_samples + 1) + 0.5) * T
+    breaks[0] = 0.0
+    for u0 in (None, values[:, 0]):
+        builder = DiagramBuilder()
+        src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values)))
+        filt = builder.AddSystem(LawSystem(law))
+        hold, lti = zoh_linear_system(builder, law)
+        builder.Connect(src.get_output_port(), filt.GetInputPort("u"))
+        builder.Connect(src.get_output_port(), hold.get_input_port())
+        log_law = LogVectorOutput(filt.GetOutputPort("y"), builder, publish_period=T)
+        log_lti = LogVectorOutput(lti.get_output_port(), builder, publish_period=T)
+        diagram = builder.Build()
+        sim = Simulator(diagram)
+        context = sim.get_mutable_context()
+        if u0 is not None:
+            x0 = law.steady_state(u0)
+            filt.GetMyMutableContextFromRoot(context).SetDiscreteState(x0)
+            hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), x0[:law.size])
+            lti.GetMyMutableContextFromRoot(context).SetDiscreteState(x0[law.size:])
+        sim.AdvanceTo((n_samples - 0.5) * T)
+        y_law, y_lti = log_law.FindLog(context).data(), log_lti.FindLog(context).data()
+        assert y_law.shape == (law.size, n_samples)
+        assert np.max(np.abs(y_law)) > 1e-3  # the input went through
+        np.testing.assert_array_equal(y_law, y_lti)
+        x_law = filt.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
+        x_lti = lti.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
+        x_hold = hold.GetMyContextFromRoot(context).get_discrete_state_vector().CopyToVector()
+        np.testing.assert_array_equal(x_law, np.concatenate([x_hold, x_lti]))
 
 
 # --- input validation ------------------------------------------------------------
@@ -313,13 +398,13 @@ def test_steady_state_scalar_u0_and_own_context():
         (lambda: design_butterworth(40.0, 200.0, order=0), r"order: 0 must be a positive int"),
         (lambda: design_butterworth(40.0, 200.0, order=2.0), r"order: 2\.0 must be a positive int"),
         (lambda: design_lowpass_first_order(25.0, 200.0, "tustin"), r"method: 'tustin' must be 'bilinear' or 'rc'"),
-        (lambda: make_butterworth(40.0, 200.0, size=0), r"size: 0 must be a positive int"),
-        (lambda: make_butterworth(40.0, 200.0, size=2.5), r"size: 2\.5 must be a positive int"),
-        (lambda: make_butterworth(40.0, 200.0, size=True), r"size: True must be a positive int"),
-        (lambda: make_filter([1.0], [1.0, -0.5], 0.0), r"sample_rate_hz: 0\.0 must be positive"),
-        (lambda: make_filter([1.0], [0.0, 1.0], 200.0), r"a: \[0\.0, 1\.0\] must have a\[0\] != 0"),
-        (lambda: make_filter([], [1.0], 200.0), r"b: \[\] must be a non-empty 1-D finite array"),
-        (lambda: make_filter([1.0], [1.0, -1.0], 200.0), r"a: .* on or outside the unit circle"),
+        (lambda: butterworth(40.0, 200.0, size=0), r"size: 0 must be a positive int"),
+        (lambda: butterworth(40.0, 200.0, size=2.5), r"size: 2\.5 must be a positive int"),
+        (lambda: butterworth(40.0, 200.0, size=True), r"size: True must be a positive int"),
+        (lambda: LinearFilter([1.0], [1.0, -0.5], 0.0), r"sample_rate_hz: 0\.0 must be positive"),
+        (lambda: LinearFilter([1.0], [0.0, 1.0], 200.0), r"a: \[0\.0, 1\.0\] must have a\[0\] != 0"),
+        (lambda: LinearFilter([], [1.0], 200.0), r"b: \[\] must be a non-empty 1-D finite array"),
+        (lambda: LinearFilter([1.0], [1.0, -1.0], 200.0), r"a: .* on or outside the unit circle"),
     ],
 )
 def test_input_validation(call, message):

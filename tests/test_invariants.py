@@ -12,8 +12,12 @@ from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RotationMatrix, RollPitchYaw
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
-from cubli_drake import physics
-from cubli_drake.plant import PlantConfig, build_cube_diagram, mass_properties
+from cubli_drake.control import config as kinds
+from cubli_drake.model import physics
+from cubli_drake.model.plant import PlantConfig, build_cube_diagram, mass_properties
+from cubli_drake.model.robot import load_robot
+from cubli_drake.scenario.run import run
+from cubli_drake.scenario.schema import InitialState, Scenario
 
 RTOL = 1e-6
 S3 = math.sqrt(3.0)
@@ -23,17 +27,21 @@ Q_U = [math.sqrt(2 / 3 * (3 + S3)) / 2, math.sqrt((3 - S3) / 3) / 2, -math.sqrt(
 Q_S = [math.sqrt(2 / 3 * (3 - S3)) / 2, -math.sqrt((3 + S3) / 3) / 2, math.sqrt((3 + S3) / 3) / 2, 0.0]
 
 
-def make(robot="cubli_usp", weld=False):
-    diagram, cube = build_cube_diagram(
-        robot, PlantConfig(pivot="ball", time_step=0.0, joint_damping=False, weld_wheels=weld)
-    )
+ROBOT = "cubli_usp"
+SIMULATOR = SimulatorConfig(integration_scheme="runge_kutta5", accuracy=1e-10, max_step_size=0.01)
+
+
+def plant_config(weld=False):
+    """The continuous, frictionless ball pivot."""
+    return PlantConfig.of("ball", time_step=0.0, joint_damping=False, weld_wheels=weld)
+
+
+def make(robot=ROBOT, weld=False):
+    diagram, cube = build_cube_diagram(load_robot(robot), plant_config(weld))
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     diagram.get_input_port(0).FixValue(ctx, np.zeros(cube.plant.num_actuators()))
-    ApplySimulatorConfig(
-        SimulatorConfig(integration_scheme="runge_kutta5", accuracy=1e-10, max_step_size=0.01),
-        sim,
-    )
+    ApplySimulatorConfig(SIMULATOR, sim)
     return sim, cube, cube.plant.GetMyMutableContextFromRoot(ctx)
 
 
@@ -41,7 +49,7 @@ def set_orientation(cube, pc, R):
     cube.pivot_joint.set_angles(pc, RollPitchYaw(R).vector())
 
 
-def run(sim, times, fn):
+def sample_at(sim, times, fn):
     out = []
     for t in times:
         sim.AdvanceTo(t)
@@ -59,14 +67,46 @@ def test_energy_and_vertical_momentum_conserved_with_free_wheels():
     E0 = physics.total_energy(cube, pc)
     H0 = physics.angular_momentum_about_origin(cube, pc)
     times = np.linspace(0.05, 5.0, 100)
-    out = run(sim, times, lambda: [physics.total_energy(cube, pc),
+    out = sample_at(sim, times, lambda: [physics.total_energy(cube, pc),
                                    physics.angular_momentum_about_origin(cube, pc)[2]])
     E, Hz = out[:, 0], out[:, 1]
     assert np.max(np.abs(E - E0)) / abs(E0) < RTOL
     assert np.max(np.abs(Hz - H0[2])) / np.linalg.norm(H0) < RTOL
     # It did move: the potential/kinetic exchange is large compared to the tolerance.
-    tilt = physics.tilt_from_vertical(cube, pc, mass_properties("cubli_usp").p_BoBcm)
+    tilt = physics.tilt_from_vertical(cube, pc, mass_properties(load_robot(ROBOT)).p_BoBcm)
     assert tilt > math.radians(20)
+
+
+def test_energy_and_vertical_momentum_conserved_through_the_builder():
+    """The same invariants on the diagram a scenario builds (the station, no controller,
+    the motors off): nothing in it may push on the plant.  From the corner tilted 20 deg
+    about world x, omega (1, 1, 1) rad/s (world), wheels at (20, -10, 5) rad/s; the
+    scenario's SimulatorConfig is the RK5 above."""
+    s = Scenario(robot=ROBOT, plant=plant_config(), simulator_config=SIMULATOR,
+                 controller=kinds.NoController(), duration=5.0, log_period=0.05,
+                 initial=InitialState(equilibrium="corner", tilt_deg=20.0,
+                                      angular_velocity=[1.0, 1.0, 1.0],
+                                      wheel_speed=[20.0, -10.0, 5.0]))
+    r = run(s)
+    _, cube = build_cube_diagram(load_robot(ROBOT), plant_config())
+    pc = cube.plant.CreateDefaultContext()
+
+    def invariants(x):
+        cube.plant.SetPositionsAndVelocities(pc, x)
+        return physics.total_energy(cube, pc), physics.angular_momentum_about_origin(cube, pc)
+
+    E0, H0 = invariants(r.states[:, 0])
+    # the initial state is the scenario's
+    np.testing.assert_allclose(cube.plant.GetVelocities(pc)[:3], [1.0, 1.0, 1.0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(cube.plant.GetVelocities(pc)[3:], [20.0, -10.0, 5.0], rtol=0, atol=1e-15)
+    assert math.degrees(r.tilt[0]) == pytest.approx(20.0, abs=1e-9)
+    out = [invariants(x) for x in r.states.T]
+    E = np.array([e for e, _ in out])
+    Hz = np.array([h[2] for _, h in out])
+    assert len(E) == 101
+    assert np.max(np.abs(E - E0)) / abs(E0) < RTOL
+    assert np.max(np.abs(Hz - H0[2])) / np.linalg.norm(H0) < RTOL
+    assert np.max(r.tilt) > math.radians(40)  # it did move
 
 
 def test_momentum_about_body_diagonal_conserved_with_wheels_fixed():
@@ -79,7 +119,7 @@ def test_momentum_about_body_diagonal_conserved_with_wheels_fixed():
         R = physics.body_pose(cube, pc).rotation()
         return physics.angular_momentum_about_origin(cube, pc) @ R.multiply(d_B)
 
-    mp = mass_properties("cubli_usp")
+    mp = mass_properties(load_robot(ROBOT))
     Ibar = mp.I_O - np.diag(mp.wheel_axial)  # paper 003 eq. (56)
 
     def h_vertical_paper():
@@ -90,7 +130,7 @@ def test_momentum_about_body_diagonal_conserved_with_wheels_fixed():
 
     H0 = physics.angular_momentum_about_origin(cube, pc)
     h0, hp0 = h_diag(), h_vertical_paper()
-    out = run(sim, np.linspace(0.05, 5.0, 100), lambda: [h_diag(), h_vertical_paper(),
+    out = sample_at(sim, np.linspace(0.05, 5.0, 100), lambda: [h_diag(), h_vertical_paper(),
               physics.angular_momentum_about_origin(cube, pc)[2]])
     assert np.max(np.abs(out[:, 0] - h0)) / np.linalg.norm(H0) < RTOL
     assert abs(h0) > 0.1 * np.linalg.norm(H0)
@@ -121,7 +161,7 @@ def test_steady_precession_matches_eq86():
     Start 10 deg off the vertical spinning at 20 pi rad/s (the paper's Sim. 6) with the
     slow precession rate of eq. (86); a wrong rate or wrong inertia makes it nutate.
     """
-    mp = mass_properties("cubli_usp")
+    mp = mass_properties(load_robot(ROBOT))
     d_B = mp.p_BoBcm / np.linalg.norm(mp.p_BoBcm)
     moments, axes = np.linalg.eigh(mp.I_O)  # wheels rigid: the whole cube about O
     # symmetric top: one moment about the diagonal (I), a double one across it (I_o)
@@ -145,7 +185,7 @@ def test_steady_precession_matches_eq86():
         return [math.acos(a[2]), math.atan2(a[1], a[0])]
 
     times = np.linspace(0.01, 2.0, 400)
-    out = run(sim, times, axis_state)
+    out = sample_at(sim, times, axis_state)
     nutation = out[:, 0]
     azimuth = np.unwrap(out[:, 1])
     assert np.max(np.abs(nutation - theta)) < math.radians(0.05)

@@ -4,23 +4,26 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.multibody.plant import MultibodyPlant
 
-from cubli_drake.plant import mass_properties
+from cubli_drake.model.plant import PlantConfig, build_cube_diagram, mass_properties
+from cubli_drake.model.robot import load_robot
 from paper_values import CUBE1D, USP, usp_Ibar_c
 
 REL = 1e-9
 
 
+def parsed_plant(robot):
+    """The robot as the project's plant parses it (wheels free): (plant, model instance).
+
+    The ball pivot adds a joint and no body, so every link's inertia is the URDF's."""
+    _, cube = build_cube_diagram(load_robot(robot), PlantConfig.of("ball", time_step=0.0))
+    return cube.plant, cube.model
+
+
 def body_only_inertia_about_O(robot):
     """Rotational inertia of the body link alone about the pivot corner O (body frame)."""
-    from cubli_drake.plant import _parse_robot  # the same parsing the plant uses
-    from cubli_drake.robots import load_robot
-
     spec = load_robot(robot)
-    plant = MultibodyPlant(0.0)
-    model = _parse_robot(plant, spec, weld_wheels=False)
-    plant.Finalize()
+    plant, model = parsed_plant(robot)
     ctx = plant.CreateDefaultContext()
     body = plant.GetBodyByName(spec.body, model)
     M = plant.CalcSpatialInertia(ctx, body.body_frame(), [body.index()])
@@ -29,7 +32,7 @@ def body_only_inertia_about_O(robot):
 
 def test_cube1d_matches_paper000_table1():
     p = CUBE1D
-    mp = mass_properties("cube1d")
+    mp = mass_properties(load_robot("cube1d"))
     assert mp.mass == pytest.approx(p["m_P"] + p["m_w"], rel=REL)
     # Distance of the centre of mass from the axle (the body x axis through O).
     d = math.hypot(mp.p_BoBcm[1], mp.p_BoBcm[2])
@@ -48,7 +51,7 @@ def test_cube1d_matches_paper000_table1():
 
 def test_cubli_usp_matches_paper003_table1_and_eqs_57_58():
     p = USP
-    mp = mass_properties("cubli_usp")
+    mp = mass_properties(load_robot("cubli_usp"))
     m_c = p["m_s"] + 3 * p["m_w"]  # eq. (64)
     assert mp.mass == pytest.approx(m_c, rel=REL)
     # eq. (65): r_c = (m_s r_s + m_w sum r_wi) / m_c, r_s = (l/2)(1,1,1), sum r_wi = l (1,1,1)
@@ -67,15 +70,8 @@ def test_cubli_usp_matches_paper003_table1_and_eqs_57_58():
 def test_cubli_usp_wheel_carries_the_physical_transverse_moment():
     """Table 1's transverse moment breaks the triangle inequality; the URDF's does not
     and is the thin-disc value (docs/paper-notes.md)."""
-    from pydrake.multibody.plant import MultibodyPlant
-    from cubli_drake.plant import _parse_robot
-    from cubli_drake.robots import load_robot
-
     assert USP["I_wxx"] > 2 * USP["I_wyy_table"]
-    spec = load_robot("cubli_usp")
-    plant = MultibodyPlant(0.0)
-    model = _parse_robot(plant, spec, weld_wheels=False)
-    plant.Finalize()
+    plant, model = parsed_plant("cubli_usp")
     wheel = plant.GetBodyByName("wheel_1", model)
     I = wheel.default_rotational_inertia()
     moments = np.diag(I.CopyToFullMatrix3())
@@ -85,7 +81,7 @@ def test_cubli_usp_wheel_carries_the_physical_transverse_moment():
 
 def test_cubli_eth_matches_its_documented_parameters():
     """cubli_eth.urdf's header: 0.15 m, housing 0.80 kg, wheels 0.204 kg / 0.57e-3 kg m^2."""
-    mp = mass_properties("cubli_eth")
+    mp = mass_properties(load_robot("cubli_eth"))
     assert mp.mass == pytest.approx(0.80 + 3 * 0.204, rel=REL)
     s = 0.15
     # Wheel i sits on the axis through face centre i, 20 mm inside: its centre has
@@ -97,12 +93,7 @@ def test_cubli_eth_matches_its_documented_parameters():
 
 @pytest.mark.parametrize("robot", ["cube1d", "cubli_usp", "cubli_eth"])
 def test_every_link_is_physical_in_drake(robot):
-    from cubli_drake.plant import _parse_robot
-    from cubli_drake.robots import load_robot
-
-    plant = MultibodyPlant(0.0)
-    model = _parse_robot(plant, load_robot(robot), weld_wheels=False)
-    plant.Finalize()
+    plant, model = parsed_plant(robot)
     for index in plant.GetBodyIndices(model):
         body = plant.get_body(index)
         assert body.default_mass() > 0

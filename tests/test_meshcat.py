@@ -6,9 +6,9 @@ import subprocess
 
 import pytest
 
-from cubli_drake.scenario import diagrams_dir, load_scenario
-from cubli_drake.simulate import simulate
-from cubli_drake.viz import start_meshcat, write_recording
+from cubli_drake.scenario.run import run
+from cubli_drake.scenario.schema import diagrams_dir, load_scenario
+from cubli_drake.viz.meshcat import start_meshcat, write_recording
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -18,13 +18,16 @@ def recording(tmp_path_factory):
     meshcat = start_meshcat()  # localhost
     s = load_scenario(diagrams_dir() / "cube1d_jump_balance.yaml")
     s.duration = 8.0
-    simulate(s, meshcat=meshcat)
+    result = run(s, meshcat=meshcat)
     path = write_recording(meshcat, tmp_path_factory.mktemp("rec") / "jump.html")
-    return meshcat, path
+    return meshcat, path, result
 
 
 def test_meshcat_binds_localhost_and_records(recording):
-    meshcat, path = recording
+    meshcat, path, result = recording
+    # what was recorded is the scenario's jump: up (brake at 6.0 s) and balanced by 8 s
+    summary = result.summary()
+    assert summary["jumped"] and summary["balanced"], summary
     assert meshcat.web_url().startswith("http://localhost:")
     html = path.read_text()
     assert "animation" in html and len(html) > 100_000  # the scene and its packed animation
@@ -32,7 +35,7 @@ def test_meshcat_binds_localhost_and_records(recording):
 
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed (.ci/run installs it)")
 def test_screenshot_of_the_recording_shows_the_cube(recording, tmp_path):
-    _, path = recording
+    _, path, _ = recording
     shot = tmp_path / "shot.png"
     subprocess.run(
         [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",

@@ -1,4 +1,4 @@
-"""Motor and driver models (cubli_drake.control.motor): paper 000's armature circuit, paper
+"""Motor and driver models (cubli_drake.station.drive): paper 000's armature circuit, paper
 003's current driver and friction, their saturations, and the reaction through the plant."""
 
 import dataclasses
@@ -10,7 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from cubli_drake.control.motor import (
+from cubli_drake.station.drive import (
     KE_RESOLUTION,
     MotorConfigError,
     TorqueMotorConstants,
@@ -22,9 +22,9 @@ from cubli_drake.control.motor import (
     torque_constants,
     voltage_constants,
 )
-from cubli_drake.physics import angular_momentum_about_origin
-from cubli_drake.plant import PlantConfig, add_cube_plant, mass_properties, set_equilibrium
-from cubli_drake.robots import load_robot
+from cubli_drake.model.physics import angular_momentum_about_origin
+from cubli_drake.model.plant import PlantConfig, add_cube_plant, mass_properties, set_equilibrium
+from cubli_drake.model.robot import load_robot
 
 # Paper 000 Table 1 and section 5; paper 003 Table 2 and section V.
 K_T, R_M, L_A, K_E_TABLE, N_PULLEY, V_SUPPLY = 38.6e-3, 0.8158, 3.6e-3, 1.78e-2, 30.0, 20.0
@@ -91,7 +91,7 @@ SETTLE_REL = 1e-3
 def run_cube1d(command, duration=2.0, joint_damping=False, **motor_kw):
     """cube1d lying on the floor on its hinge, a constant motor command; final wheel speed."""
     b = DiagramBuilder()
-    cube = add_cube_plant(b, "cube1d", PlantConfig(pivot="hinge", joint_damping=joint_damping))
+    cube = add_cube_plant(b, load_robot("cube1d"), PlantConfig(pivot="hinge", joint_damping=joint_damping))
     motor = make_motor(b, cube, **motor_kw)
     src = b.AddSystem(ConstantVectorSource(np.atleast_1d(np.asarray(command, float))))
     b.Connect(src.get_output_port(), motor.command)
@@ -250,7 +250,7 @@ def test_friction_is_eq76_with_table2_and_odd():
 
 def test_friction_leaves_viscous_to_the_plant_by_default():
     b = DiagramBuilder()
-    cube = add_cube_plant(b, "cubli_usp", PlantConfig(pivot="ball"))  # joint damping on
+    cube = add_cube_plant(b, load_robot("cubli_usp"), PlantConfig(pivot="ball"))  # joint damping on
     motor = make_motor(b, cube)
     assert not motor.friction_model.include_viscous
     out = evaluate(motor.system, np.zeros(3), SPEEDS[3:])
@@ -261,7 +261,7 @@ def test_friction_leaves_viscous_to_the_plant_by_default():
 def spin_down(joint_damping, include_viscous, w0=300.0, duration=0.5):
     """cubli_usp on its corner, no gravity, wheel 1 spinning, zero command: speed lost."""
     b = DiagramBuilder()
-    cube = add_cube_plant(b, "cubli_usp", PlantConfig(pivot="ball", gravity=0.0,
+    cube = add_cube_plant(b, load_robot("cubli_usp"), PlantConfig(pivot="ball", gravity=0.0,
                                                       joint_damping=joint_damping))
     motor = make_motor(b, cube, include_viscous=include_viscous)
     src = b.AddSystem(ConstantVectorSource(np.zeros(3)))
@@ -314,7 +314,7 @@ def test_reaction_torque_acts_on_the_body():
     zero."""
     b = DiagramBuilder()
     # Joint damping off: all the wheel friction is in the motor's logged torque.
-    cube = add_cube_plant(b, "cubli_usp", PlantConfig(pivot="ball", gravity=0.0,
+    cube = add_cube_plant(b, load_robot("cubli_usp"), PlantConfig(pivot="ball", gravity=0.0,
                                                       joint_damping=False))
     motor = make_motor(b, cube)
     assert motor.friction_model.include_viscous
@@ -356,7 +356,7 @@ def test_reaction_torque_acts_on_the_body():
 
 def test_named_ports_systems_and_autodiff():
     b = DiagramBuilder()
-    cube = add_cube_plant(b, "cube1d", PlantConfig(pivot="hinge"))
+    cube = add_cube_plant(b, load_robot("cube1d"), PlantConfig(pivot="hinge"))
     motor = make_motor(b, cube, include_inductance=True)
     assert motor.model == "voltage" and motor.driver == "compensated"
     assert motor.system.get_name() == "motor"
@@ -369,14 +369,14 @@ def test_named_ports_systems_and_autodiff():
     assert motor.command.get_name() == "command"
     motor.system.ToAutoDiffXd()  # Linearize-compatible: all C++ primitives
     b = DiagramBuilder()
-    usp = make_motor(b, add_cube_plant(b, "cubli_usp"))
+    usp = make_motor(b, add_cube_plant(b, load_robot("cubli_usp")))
     assert usp.model == "torque" and usp.voltage is None and usp.current is None
     usp.system.ToAutoDiffXd()
 
 
 @pytest.fixture(scope="module")
 def cube1d():
-    return add_cube_plant(DiagramBuilder(), "cube1d", PlantConfig(pivot="hinge"))
+    return add_cube_plant(DiagramBuilder(), load_robot("cube1d"), PlantConfig(pivot="hinge"))
 
 
 def with_spec(cube, motor=None, friction=None):

@@ -5,8 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from cubli_drake.analysis import controllable_subspace_dim, linearize, pbh_uncontrollable
-from cubli_drake.plant import mass_properties
+from cubli_drake.analysis.linear import pbh_uncontrollable, uncontrollable_modes
+from cubli_drake.model import physics
+from cubli_drake.model.linear import controllable_subspace_dim, linearize
+from cubli_drake.model.plant import PlantConfig, build_cube_diagram, mass_properties, set_equilibrium
+from cubli_drake.model.robot import load_robot
 from paper_values import CUBE1D, G, usp_Ibar_c, usp_m_g_rc
 
 REL = 1e-6  # the issue asks 0.5 %; the plant carries the tables exactly
@@ -24,7 +27,7 @@ def test_cube1d_upright_on_hinge_wheel_free():
     C_w = 0 couples the two only through I_w(theta_P'' + theta_W'') = 0).
     """
     p = CUBE1D
-    lin = linearize("cube1d", "hinge", "upright", joint_damping=False)
+    lin = linearize(load_robot("cube1d"), "hinge", "upright", joint_damping=False)
     expected = math.sqrt(
         (p["m_P"] * p["l_P"] + p["m_w"] * p["l_w"]) * G / (p["I_PO"] + p["m_w"] * p["l_w"] ** 2)
     )
@@ -36,7 +39,7 @@ def test_cube1d_upright_on_hinge_wheel_free():
 
 def test_cubli_usp_corner_double_pole():
     """sqrt(m g |r_c| / I_horizontal), paper 003 Table 1 and eqs. (57)-(58), a double pole."""
-    lin = linearize("cubli_usp", "ball", "corner", joint_damping=False)
+    lin = linearize(load_robot("cubli_usp"), "ball", "corner", joint_damping=False)
     diag, off = usp_Ibar_c()
     I_horizontal = diag - off  # eigenvalue of Ibar_c across the diagonal (double)
     expected = math.sqrt(usp_m_g_rc() / I_horizontal)
@@ -51,7 +54,7 @@ def test_cubli_usp_corner_double_pole():
 def test_corner_pole_matches_plant_mass_properties_for_every_3d_cube():
     """The same closed form, with m, |r_c| and I taken from the plant: a second method."""
     for robot in ("cubli_usp", "cubli_eth"):
-        mp = mass_properties(robot)
+        mp = mass_properties(load_robot(robot))
         Ibar = mp.I_O - np.diag(mp.wheel_axial)
         d = mp.p_BoBcm / np.linalg.norm(mp.p_BoBcm)
         # moment about any horizontal axis through O at the corner pose: perpendicular to d
@@ -59,7 +62,7 @@ def test_corner_pole_matches_plant_mass_properties_for_every_3d_cube():
         e /= np.linalg.norm(e)
         I_h = e @ Ibar @ e
         expected = math.sqrt(mp.mass * G * np.linalg.norm(mp.p_BoBcm) / I_h)
-        lin = linearize(robot, "ball", "corner", joint_damping=False)
+        lin = linearize(load_robot(robot), "ball", "corner", joint_damping=False)
         assert unstable(lin.eigenvalues()) == pytest.approx([expected] * 2, rel=1e-6)
 
 
@@ -67,7 +70,7 @@ def test_paper003_eq94_is_sqrt2_too_large():
     """Eq. (94) prints omega_n0 = sqrt(mbar g l sqrt(3) / (I_xx - I_xy)); the plant says half."""
     diag, off = usp_Ibar_c()
     paper_94 = math.sqrt((0.40 + 2 * 0.15) * G * 0.15 * math.sqrt(3) / (diag - off))
-    lin = linearize("cubli_usp", "ball", "corner", joint_damping=False)
+    lin = linearize(load_robot("cubli_usp"), "ball", "corner", joint_damping=False)
     pole = unstable(lin.eigenvalues())[0]
     assert paper_94 / pole == pytest.approx(math.sqrt(2), rel=1e-6)
 
@@ -75,10 +78,10 @@ def test_paper003_eq94_is_sqrt2_too_large():
 def test_corner_uncontrollable_mode_is_vertical_angular_momentum():
     """Paper 001 section VI, paper 003 section III: on the corner the angular momentum
     about the vertical is conserved, so no wheel torque can change it."""
-    lin = linearize("cubli_usp", "ball", "corner", joint_damping=False)
+    lin = linearize(load_robot("cubli_usp"), "ball", "corner", joint_damping=False)
     assert lin.state_dim == 12
     assert lin.controllability_rank() < lin.state_dim
-    modes = lin.uncontrollable_modes()
+    modes = uncontrollable_modes(lin)
     assert modes, "expected an uncontrollable mode"
     # Two modes at 0: H_z and its integral (a Jordan chain), n - rank of them.
     assert len(modes) == lin.state_dim - lin.controllability_rank() == 2
@@ -90,10 +93,7 @@ def test_corner_uncontrollable_mode_is_vertical_angular_momentum():
     names = lin.state_names
     vel = [i for i, n in enumerate(names) if n.endswith(("_wx", "_wy", "_wz", "_w"))]
     assert np.linalg.norm(w[vel]) > 0.99 * np.linalg.norm(w)
-    from cubli_drake.plant import PlantConfig, build_cube_diagram, set_equilibrium
-    from cubli_drake import physics
-
-    _, cube = build_cube_diagram("cubli_usp", PlantConfig(pivot="ball", time_step=0))
+    _, cube = build_cube_diagram(load_robot("cubli_usp"), PlantConfig.of("ball", time_step=0.0))
     ctx = cube.plant.CreateDefaultContext()
     set_equilibrium(cube, ctx, "corner")
     # H_z is linear in v: its gradient, one unit velocity at a time.
@@ -112,7 +112,7 @@ def test_corner_uncontrollable_mode_is_vertical_angular_momentum():
 
 def test_edge_balancing_is_controllable_with_one_wheel():
     for robot in ("cube1d", "cubli_usp", "cubli_eth"):
-        lin = linearize(robot, "hinge", "upright", joint_damping=False)
+        lin = linearize(load_robot(robot), "hinge", "upright", joint_damping=False)
         assert lin.controllability_rank() == lin.state_dim
         assert len(unstable(lin.eigenvalues())) == 1
 

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from cubli_drake import parallel
-from cubli_drake.parallel import JobRunner, ParallelError, ProgressBar, run_parallel
-from cubli_drake.sweep import RPM, jump_threshold
+from cubli_drake.experiments.sweep import RPM, jump_threshold
+from cubli_drake.scenario import parallel
+from cubli_drake.scenario.parallel import JobRunner, ParallelError, ProgressBar, run_parallel
 
 
 def test_local_pool_keeps_job_order():
@@ -25,7 +25,7 @@ def test_dask_local_cluster_runs_the_same_sweep_as_the_local_pool():
     """The jump-threshold sweep on a 2-worker Dask LocalCluster (processes, like remote
     machines) against the same sweep on the local pool: identical runs and threshold."""
     distributed = pytest.importorskip("dask.distributed")
-    w0 = 280.0  # rad/s; brackets eq. (23)'s 273 rad/s (2607 rpm) for cube1d
+    w0 = 280.0  # rad/s; brackets the threshold, 275.6 rad/s (2631 rpm), for cube1d
     speeds = [0.9 * w0, 1.0 * w0, 1.1 * w0]
     local = jump_threshold("cube1d", "ideal", speeds=speeds, processes=2, bisections=2)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -35,8 +35,9 @@ def test_dask_local_cluster_runs_the_same_sweep_as_the_local_pool():
     assert [r.speed for r in remote.runs] == [r.speed for r in local.runs]
     assert [r.max_tilt for r in remote.runs] == pytest.approx([r.max_tilt for r in local.runs], abs=1e-12)
     assert remote.threshold == pytest.approx(local.threshold, rel=1e-12)
-    # The sweep brackets eq. (23) to within the ideal brake's known offset (test_jump.py).
-    assert abs(remote.threshold / remote.closed_form - 1.0) < 0.02, remote.threshold * RPM
+    # The sweep brackets eq. (23) to within the ideal brake's known offset (+0.99 %: the
+    # losses, test_jump.py).
+    assert 1.0 < remote.threshold / remote.closed_form < 1.02, remote.threshold * RPM
 
 
 def test_unreachable_scheduler_is_a_named_error(monkeypatch):
@@ -91,7 +92,7 @@ def test_workers_get_one_blas_thread_and_the_parent_environment_is_untouched(mon
 def test_refinement_ends_and_brackets_a_step_threshold(monkeypatch):
     """A fake brake test whose cube gets up from exactly 287.12 rad/s: the k-section ends
     even when 2^-bisections is below the speeds' float spacing, and brackets it."""
-    from cubli_drake import sweep
+    from cubli_drake.experiments import sweep
 
     def fake(robot, brake, speed, duration=1.5):
         return sweep.JumpRun(speed=speed, max_tilt=0.1 if speed >= 287.12 else -0.3,

@@ -8,9 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from cubli_drake import roa
-from cubli_drake.analysis import linearize
-from cubli_drake.scenario import diagrams_dir, load_scenario
+from cubli_drake.analysis import roa
+from cubli_drake.model.linear import linearize
+from cubli_drake.model.plant import PlantConfig, build_cube_diagram
+from cubli_drake.model.reduced import EdgeModel
+from cubli_drake.model.robot import load_robot
+from cubli_drake.scenario.run import run
+from cubli_drake.scenario.schema import diagrams_dir, load_scenario
 
 SCENARIO = diagrams_dir() / "cube1d_edge_lqr.yaml"
 
@@ -27,7 +31,7 @@ def loop():
 
 
 def _drake_linearization():
-    lin = linearize("cube1d", "hinge", "upright", time_step=0.0)
+    lin = linearize(load_robot("cube1d"), "hinge", "upright", time_step=0.0)
     idx = [lin.state_names.index(n) for n in ("pivot_hinge_q", "pivot_hinge_w", "wheel_joint_w")]
     return lin.A[np.ix_(idx, idx)], lin.B[idx, 0], lin
 
@@ -57,15 +61,15 @@ def test_polynomial_model_jacobian_equals_drake_linearization(loop):
     f_cl = np.array([system.dynamics_for_variable(wi) for wi in w])
     J = Evaluate(Jacobian(f_cl, w), {wi: 0.0 for wi in w})
     np.testing.assert_allclose(J, A_drake - np.outer(B_drake, loop.K), rtol=1e-9, atol=1e-9)
+    # The loop's model is the one reduced edge model of the robot.
+    assert roa.EdgeModel is EdgeModel and m == EdgeModel.from_robot(load_robot("cube1d"))
     # The model's terms come from the plant: I_C^O - I_W is what eq. (3) should divide by.
     assert A_drake[1, 0] == pytest.approx(m.ml * m.gravity / (m.inertia - m.wheel_inertia), rel=1e-9)
 
 
 def test_exact_sin_model_equals_the_plant_away_from_upright(loop):
     """With sin itself, the model is the plant's dynamics at any state above the floor."""
-    from cubli_drake.plant import PlantConfig, build_cube_diagram
-
-    diagram, cube = build_cube_diagram("cube1d", PlantConfig(pivot="hinge", time_step=0.0))
+    diagram, cube = build_cube_diagram(load_robot("cube1d"), PlantConfig.of("hinge", time_step=0.0))
     plant = cube.plant
     ctx = diagram.CreateDefaultContext()
     pc = plant.GetMyMutableContextFromRoot(ctx)
@@ -122,6 +126,13 @@ def test_certified_region_lies_inside_the_empirical_one(result):
     assert emp.non_monotonic == []
     assert 20.0 < s["roa_empirical_deg"] < 45.0
     assert s["empirical_runs"] == len(emp.runs)
+    # A job carries its scenario as YAML text to the worker: the run it reports is the
+    # one the Scenario itself gives, in this process, to the last bit.
+    (job,) = [r for r in emp.runs if r.tilt_deg == emp.recovered_deg]
+    direct = roa.sweep_scenario(result.source)
+    direct.initial.tilt_deg = job.tilt_deg
+    out = run(direct).summary()
+    assert (out["balanced"], out["max_tilt_deg"]) == (True, job.max_tilt_deg)
 
 
 def test_destabilizing_gain_gives_no_certificate(loop, result):
@@ -143,14 +154,21 @@ def test_destabilizing_gain_gives_no_certificate(loop, result):
 
 
 def test_uncertifiable_scenarios_say_what_is_supported():
-    for name in ("cube1d_balance_pid", "cubli_eth_corner_lqr"):
+    for name in ("cube1d_balance_pid", "cubli_eth_corner_lqr", "cubli_eth_edge_lqr"):
         out = roa.roa_analysis(diagrams_dir() / f"{name}.yaml", empirical=False).summary()
         assert out["roa_certified_deg"] is None
         assert "supported: a hinge scenario" in out["certificate_note"]
+    # cubli_eth on its edge: the one edge model fits (its wheel 1 spins about the axle,
+    # the body x axis; wheels 2 and 3 turn with the body), but the certificate's loop is
+    # written for a single wheel.
+    eth = EdgeModel.from_robot(load_robot("cubli_eth"))
+    assert (eth.wheel_index, eth.coupling) == (0, 1.0)
+    with pytest.raises(NotImplementedError, match="3 wheels; supported: a hinge scenario"):
+        roa.closed_loop_from_scenario(diagrams_dir() / "cubli_eth_edge_lqr.yaml")
     with pytest.raises(ValueError, match="jump scenario"):
         roa.roa_analysis(diagrams_dir() / "cube1d_jump_balance.yaml", empirical=False)
     s = load_scenario(SCENARIO)
-    s.controller.lqr_integrator = True
+    s.controller.integrator = True
     with pytest.raises(NotImplementedError, match="line of equilibria"):
         roa.closed_loop_from_scenario(s)
 
@@ -159,8 +177,6 @@ def test_empirical_roa_of_a_corner_scenario_brackets_recovery():
     """No certificate for the feedback linearization on the corner, but the empirical
     region runs on its full diagram (complementary filter, hand hold), and independent
     runs either side of the bracket recover and fall."""
-    from cubli_drake.simulate import simulate
-
     s = load_scenario(diagrams_dir() / "cubli_usp_corner_fl.yaml")
     s.duration = 3.0
     r = roa.roa_analysis(s, resolution_deg=2.0)
@@ -171,9 +187,9 @@ def test_empirical_roa_of_a_corner_scenario_brackets_recovery():
     # It recovers up to the 39 deg fall cut-off of paper 000 section 4.2: the latch bounds it.
     assert out["empirical_limited_by_fall_limit"] == (lo >= s.controller.fall_limit_deg - 3.0)
     for tilt, recovers in ((lo - 1.0, True), (hi + 1.0, False)):
-        t = roa._sweep_scenario(s)
+        t = roa.sweep_scenario(s)
         t.initial.tilt_deg = tilt
-        assert simulate(t).summary()["balanced"] == recovers, tilt
+        assert run(t).summary()["balanced"] == recovers, tilt
 
 
 def test_figure_of_a_tiny_grid(result, tmp_path):

@@ -6,8 +6,14 @@ from pathlib import Path
 
 import pytest
 
-from cubli_drake.plant import PlantConfig, PlantConfigError, build_cube_diagram, mass_properties
-from cubli_drake.robots import ROBOT_IDS, RobotSpecError, load_robot, models_dir
+from cubli_drake.model.plant import (
+    PlantConfig,
+    PlantConfigError,
+    build_cube_diagram,
+    default_multibody_config,
+    mass_properties,
+)
+from cubli_drake.model.robot import ROBOT_IDS, RobotSpecError, load_robot, models_dir
 
 
 @pytest.mark.parametrize("robot", ROBOT_IDS)
@@ -36,8 +42,8 @@ def test_user_robot_by_spec_or_urdf_path(tmp_path):
     urdf, spec = copy_robot(tmp_path)
     edit(urdf, '<mass value="0.4"/>', '<mass value="0.5"/>')
     for handle in (str(spec), str(urdf)):
-        assert mass_properties(handle).mass == pytest.approx(0.5 + 3 * 0.15)
-    diagram, cube = build_cube_diagram(str(urdf), PlantConfig(pivot="ball"))
+        assert mass_properties(load_robot(handle)).mass == pytest.approx(0.5 + 3 * 0.15)
+    diagram, cube = build_cube_diagram(load_robot(str(urdf)), PlantConfig(pivot="ball"))
     assert cube.plant.num_actuators() == 3
 
 
@@ -138,17 +144,33 @@ def test_bad_motor_model(tmp_path):
         load_robot(str(spec))
 
 
-@pytest.mark.parametrize("field, value, pattern", [
-    ("pivot", "wall", r"pivot: 'wall' is not one of hinge, ball, free"),
-    ("time_step", -1e-3, r"time_step: -0.001 must be >= 0"),
-    ("ground_static_friction", -1.0, r"ground_static_friction: -1.0"),
-    ("point_stiffness", 0.0, r"point_stiffness: 0.0"),
-])
-def test_bad_plant_config(field, value, pattern):
+@pytest.mark.parametrize("config, pattern", [
+    (PlantConfig(pivot="wall"), r"pivot: 'wall' is not one of hinge, ball, free"),
+    (PlantConfig.of(time_step=-1e-3), r"multibody\.time_step: -0.001 must be >= 0"),
+    (PlantConfig(ground_static_friction=-1.0), r"ground_static_friction: -1.0"),
+    (PlantConfig(point_stiffness=0.0), r"point_stiffness: 0.0"),
+], ids=["pivot", "time_step", "ground_static_friction", "point_stiffness"])
+def test_bad_plant_config(config, pattern):
     with pytest.raises(PlantConfigError, match=pattern):
-        build_cube_diagram("cube1d", PlantConfig(**{field: value}))
+        build_cube_diagram(load_robot("cube1d"), config)
 
 
 def test_bad_contact_approximation_is_named():
+    multibody = default_multibody_config()
+    multibody.discrete_contact_approximation = "bogus"
     with pytest.raises(PlantConfigError, match=r"bogus"):
-        build_cube_diagram("cube1d", PlantConfig(discrete_contact_approximation="bogus"))
+        build_cube_diagram(load_robot("cube1d"), PlantConfig(multibody=multibody))
+
+
+def test_load_robot_hands_out_a_fresh_copy_and_the_plant_takes_a_spec():
+    """Changing a loaded spec changes nothing for the next caller; the plant and the
+    mass properties take the loaded spec, not its name."""
+    spec = load_robot("cubli_usp")
+    spec.encoder.counts_per_rev = 4096
+    spec.imus.clear()
+    again = load_robot("cubli_usp")
+    assert again.encoder.counts_per_rev == 48 and len(again.imus) == 1
+    with pytest.raises(TypeError, match="RobotSpec is already loaded"):
+        load_robot(again)
+    with pytest.raises(TypeError, match=r"spec must be a RobotSpec.*'cubli_usp'"):
+        build_cube_diagram("cubli_usp", PlantConfig(pivot="ball"))

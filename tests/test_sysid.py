@@ -1,7 +1,9 @@
-"""System identification on the edge (cubli_drake.sysid; paper 001 section IV, eqs. 22-31).
+"""System identification on the edge (cubli_drake.analysis.sysid; paper 001 section IV,
+eqs. 22-31).
 
 The multisine (eq. 25), the FRF estimator and its variances (eqs. 26-30) on a known
-discrete system, the edge model against Drake's linearization, and the full
+discrete system, the edge model against Drake's linearization and against the closed
+form of G_1, and the full
 identification (eq. 31) on the simulated ETH cube with its sensor models in the loop:
 every identified parameter within 5 % of the plant's, a white residual, and a wrong
 model that the cost and the whiteness test reject.  The full run uses R = 2, P = 3
@@ -15,8 +17,11 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from cubli_drake import sysid
-from cubli_drake.scenario import diagrams_dir, load_scenario
+from cubli_drake.analysis import sysid
+from cubli_drake.analysis.linear import linearize
+from cubli_drake.control.config import TrueState
+from cubli_drake.model.robot import load_robot
+from cubli_drake.scenario.schema import diagrams_dir, load_scenario
 
 SCENARIO = diagrams_dir() / "cubli_eth_edge_sysid.yaml"
 
@@ -125,10 +130,8 @@ def test_frf_estimator_aligns_each_realization_to_its_reference():
 
 
 def test_edge_model_matches_drakes_linearization_of_the_plant():
-    from cubli_drake.analysis import linearize
-
-    geo = sysid.edge_geometry("cubli_eth")
-    lin = linearize("cubli_eth", "hinge", "upright", time_step=0.0)
+    geo = sysid.edge_geometry(load_robot("cubli_eth"))
+    lin = linearize(load_robot("cubli_eth"), "hinge", "upright", time_step=0.0)
     names = lin.state_names
     idx = [names.index("pivot_hinge_q"), names.index("pivot_hinge_w"), names.index("wheel_1_joint_w")]
     A, B = sysid.edge_state_space(geo.truth.ratios())
@@ -141,8 +144,24 @@ def test_edge_model_matches_drakes_linearization_of_the_plant():
     assert geo.housing_r == pytest.approx(0.075 * math.sqrt(2), rel=1e-9)
 
 
+def test_edge_frf_is_the_closed_form_of_g1_and_its_zoh_the_sampled_system():
+    """G_1(s) = -s / (a s^3 + (a c / b + c) s^2 - d s - d c / b) (the package docs); the
+    ZOH discretization against scipy's of the same continuous system."""
+    a, b, c, d = sysid.edge_geometry(load_robot("cubli_eth")).truth.ratios()
+    f = np.arange(1, 51) * 0.1
+    s = 2j * np.pi * f
+    G1 = -s / (a * s ** 3 + (a * c / b + c) * s ** 2 - d * s - d * c / b)
+    np.testing.assert_allclose(sysid.edge_frf([a, b, c, d], f, 0.0, ["theta"])[0], G1, rtol=1e-10)
+    A, B = sysid.edge_state_space([a, b, c, d])
+    T = 0.005
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B[:, None], np.eye(3), np.zeros((3, 1))), T, "zoh")
+    z = np.exp(1j * 2 * np.pi * f * T)
+    G = np.stack([np.linalg.solve(zk * np.eye(3) - Ad, Bd[:, 0]) for zk in z], axis=1)
+    np.testing.assert_allclose(sysid.edge_frf([a, b, c, d], f, T), G, rtol=1e-9)
+
+
 def test_the_scale_is_not_identifiable_but_the_four_ratios_are():
-    geo = sysid.edge_geometry("cubli_eth")
+    geo = sysid.edge_geometry(load_robot("cubli_eth"))
     t = geo.truth
     f = np.arange(1, 51) * 0.1
     G = sysid.edge_frf(t.ratios(), f, 0.005)
@@ -174,14 +193,16 @@ def test_whiteness_test_tells_white_from_correlated():
 
 def test_sysid_scenario_file_is_a_valid_edge_closed_loop():
     s = load_scenario(SCENARIO)
-    assert (s.robot, s.plant.pivot, s.controller.type, s.initial.equilibrium) == \
+    assert (s.robot, s.plant.pivot, s.controller.kind, s.initial.equilibrium) == \
         ("cubli_eth", "hinge", "lqr", "upright")
-    assert s.estimator == "multi_accelerometer" and s.sensors.noise
-    sysid._check_scenario(s)  # accepted
+    assert s.estimator.kind == "multi_accelerometer" and s.sensors.noise
+    sysid.check_scenario(s)  # accepted
     with pytest.raises(sysid.SysidError, match="plant.pivot must be hinge"):
         sysid.run_sysid(diagrams_dir() / "cubli_eth_corner_lqr.yaml", realizations=2, periods=2)
     with pytest.raises(sysid.SysidError, match="fix"):
         sysid.run_sysid(SCENARIO, fix="C_w")
+    with pytest.raises(TypeError, match="path is required"):
+        sysid.make_figure(None)  # never a default path into the source tree
 
 
 # --------------------------------------------------------- identification of the cube
@@ -270,6 +291,21 @@ def test_summary_is_the_cli_json_with_the_papers_quality(result):
     assert out["wall_time_s"] > 0
 
 
+def test_the_excitation_is_the_designed_multisine_at_the_analysed_samples(result):
+    """The logged r (the excitation law's reference output) is the multisine, DC line
+    included, sample for sample from the start of the sines on; the caller's scenario
+    is left as it was (run_sysid simulates a copy)."""
+    for ms, run in zip(result.multisines, result.runs):
+        periods = result.transient_periods + result.settings["periods"]
+        np.testing.assert_allclose(run.r, ms.signal(periods), rtol=0, atol=1e-12)
+        assert len(run.u) == len(run.r) == run.y.shape[1] == periods * ms.samples_per_period
+        np.testing.assert_allclose(np.diff(run.times), result.settings["sample_time_s"], rtol=1e-9)
+    # Each realization ran with its own random seed: different sensor noise.
+    assert not np.allclose(result.runs[0].y - result.runs[0].y_true,
+                           result.runs[1].y - result.runs[1].y_true)
+    assert result.scenario.excitation is None and result.scenario.duration == 10.0
+
+
 def test_bode_figure_like_paper_fig_8(result, tmp_path):
     path = sysid.plot_bode(result, tmp_path / "bode.png")
     assert path.exists() and path.stat().st_size > 20_000
@@ -280,7 +316,7 @@ def test_noise_free_identification_is_exact():
     """True state, sensors off: the ZOH model of the data is exact, so every ratio
     comes back to 0.5 % (a check of the timing and the model, not of the noise)."""
     s = load_scenario(SCENARIO)
-    s.estimator, s.sensors.noise = "true_state", False
+    s.estimator, s.sensors.noise = TrueState(), False
     # 5 s periods; the DC line's spin-up (closed-loop time constant 1.9 s) settles in
     # the 8 s + one period before the analysed periods, as in the default 3 s + 10 s.
     res = sysid.run_sysid(s, realizations=2, periods=2, period_s=5.0, f_min=0.2, settle_s=8.0)

@@ -319,7 +319,7 @@ class ClosedLoopResult:
         return np.array(out)
 
     def summary(self) -> dict:
-        """A JSON-able dict (the keys of design.md's analyze contract, and more)."""
+        """A JSON-able dict (the documented keys of ``cubli-drake analyze --json``, and more)."""
         s_disc = self.discrete_eigenvalues_s()
         return {
             "scenario": self.scenario,
@@ -666,7 +666,7 @@ class _TickMap:
         self.t = max(0.0, float(getattr(law, "start", 0.0)))  # ticks before it do nothing
         self.internal = list(law.internal_states())
         names = law.state_names()
-        self.internal_names = [names[i].split(".", 1)[-1] for i in self.internal]
+        self.internal_names = [names[i] for i in self.internal]
         self.n_torque = law.outputs[law.output_index("torque")].size
         # The latch: tick twice at the equilibrium and keep the result.
         z = law.initial_state()

@@ -34,9 +34,10 @@ from .lqr import design_lqr
 BALANCE_DESIGN = {"edge": ("hinge", "upright"), "corner": ("ball", "corner")}
 
 
-def torque_limit(c: cfg.ControllerCommon, cube: CubePlant) -> float:
-    """The controller's clip [N m]: its own, else the robot's motor limit, else none."""
-    return c.torque_limit or cube.robot.motor.torque_limit or math.inf
+def torque_limit(c: cfg.ControllerCommon, spec) -> float:
+    """The controller's clip [N m]: its own, else the robot's (``spec``) motor limit, else
+    none."""
+    return c.torque_limit or spec.motor.torque_limit or math.inf
 
 
 def make_controller(c, cube: CubePlant, *, gated: bool = False, wheel: int = 0,
@@ -46,7 +47,7 @@ def make_controller(c, cube: CubePlant, *, gated: bool = False, wheel: int = 0,
     if isinstance(c, cfg.NoController):
         return None
     spec = cube.robot
-    common = dict(period=c.period, torque_limit=torque_limit(c, cube),
+    common = dict(period=c.period, torque_limit=torque_limit(c, spec),
                   fall_limit=math.radians(c.fall_limit_deg), start=c.start, gated=gated)
     name = name or f"controller_{c.kind}"
     if isinstance(c, cfg.Pid):

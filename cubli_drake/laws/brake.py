@@ -20,7 +20,7 @@ generalized forces, in C++):
 
 import math
 from dataclasses import dataclass
-from typing import List, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -32,19 +32,28 @@ BRAKE_KINDS = ("modelled", "ideal")
 
 @dataclass
 class BrakeConfig:
-    """A scenario's brake options; zeros take the robot spec's values."""
+    """A scenario's brake options; an absent (None) value takes the robot spec's."""
 
     kind: str = "modelled"  # "modelled" (friction torque) or "ideal" (impulsive lock)
-    servo_delay: float = 0.0  # s; 0 = the robot spec's
-    friction_torque: float = 0.0  # N m; 0 = the robot spec's
-    hold_time: float = 0.0  # s; 0 = the robot spec's
+    servo_delay: Optional[float] = None  # s; from command to pad contact
+    friction_torque: Optional[float] = None  # N m, while the pad is on (modelled)
+    hold_time: Optional[float] = None  # s the pad stays on; 0 = until released
     slip_speed: float = 10.0  # rad/s, w_s of the tanh friction
 
     def validate(self, where="brake"):
         if self.kind not in BRAKE_KINDS:
             raise LawError(f"{where}.kind: {self.kind!r} is not 'modelled' or 'ideal'")
         for name in ("servo_delay", "friction_torque", "hold_time", "slip_speed"):
-            check_positive(where, name, getattr(self, name), allow_zero=True)
+            value = getattr(self, name)
+            if value is not None:
+                check_positive(where, name, value, allow_zero=True)
+
+    def resolved(self, spec_brake) -> Tuple[float, float, float]:
+        """(servo delay, friction torque, hold time) for one of the spec's brakes."""
+        pick = (lambda mine, theirs: theirs if mine is None else mine)
+        return (pick(self.servo_delay, spec_brake.servo_delay),
+                pick(self.friction_torque, spec_brake.friction_torque),
+                pick(self.hold_time, spec_brake.hold_time))
 
 
 def slip_speed(config_slip: float, friction_torque: float, time_step: float, wheel_inertia: float) -> float:

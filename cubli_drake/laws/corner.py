@@ -128,7 +128,10 @@ class CornerAttitude(ControllerLaw):
         super().__init__(name, 3, tick_at_initialization=True, **kwargs)
         self.model = model
         self.gains = gains
-        q = np.asarray(q_ref, float)
+        try:
+            q = np.asarray(q_ref, float)
+        except (TypeError, ValueError):
+            q = np.full(1, np.nan)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
             raise LawError(f"{name}: reference: {q_ref!r} must be a nonzero quaternion [w, x, y, z]")
         self.q_ref = q / np.linalg.norm(q)

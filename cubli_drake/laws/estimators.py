@@ -147,7 +147,8 @@ class TiltFusion(Law):
         return x
 
     def output(self, x, u, t):
-        omega = self.rate(u)
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf input: zero rate below
+            omega = self.rate(u)
         if not scalar.isfinite(np.sum(omega)):
             omega = np.zeros(3)
         q = x[self._Q]
@@ -319,7 +320,10 @@ class TrueState(Law):
         if scalar.is_autodiff(s):
             T, s = AutoDiffXd, scalar.to_autodiff(s)
         if self.pivot == "free":
-            return RotationMatrix_[T](Quaternion_[T](s[self.pq:self.pq + 4]))
+            # Drake's discrete plant lets |q| drift (~1e-4 after a brake's lock); the
+            # rotation needs a unit quaternion.
+            q = s[self.pq:self.pq + 4]
+            return RotationMatrix_[T](Quaternion_[T](q / scalar.sqrt(q @ q)))
         if self.pivot == "hinge":
             return RotationMatrix_[T].MakeXRotation(s[self.pq]).multiply(RotationMatrix_[T](self.R_MB))
         return RollPitchYaw_[T](s[self.pq:self.pq + 3]).ToRotationMatrix()

@@ -118,8 +118,9 @@ class ImuErrors(Law):
         configs = list(configs)
         if not configs:
             raise LawError(f"{name}: needs at least one ImuConfig")
-        for i, c in enumerate(configs):
-            c.validate(f"{name}[{i}]")
+        labels = list(names) or [f"{name}[{i}]" for i in range(len(configs))]
+        for label, c in zip(labels, configs):
+            c.validate(f"imu '{label}'")
         rates = {c.rate for c in configs}
         if len(rates) != 1:
             raise LawError(f"{name}: one error model samples at one rate; got {sorted(rates)} Hz")

@@ -13,7 +13,7 @@
 Usage::
 
     builder = DiagramBuilder()
-    cube = add_cube_plant(builder, "cube1d", PlantConfig(pivot="hinge"))
+    cube = add_cube_plant(builder, load_robot("cube1d"), PlantConfig(pivot="hinge"))
     diagram = builder.Build()
 """
 

@@ -83,7 +83,7 @@ class ImuMount:
 
 @dataclass
 class EncoderSpec:
-    """The wheel encoders and the driver's speed signal (cubli_drake.sensors.WheelEncoder).
+    """The wheel encoders and the driver's speed signal (cubli_drake.laws.encoder.Encoder).
 
     ``velocity``: ``difference`` (counts differenced each sample) or ``driver`` (the motor
     driver's speed estimate: the true speed plus ``speed_noise``).
@@ -305,7 +305,7 @@ def _validate_urdf(spec: RobotSpec) -> None:
                 f"urdf {path}: actuator {actuator!r} for joint {joint_name!r} is missing"
             )
         limit = joint.find("limit")
-        # effort="0" makes Drake drop the transmission silently (design.md).
+        # effort="0" makes Drake drop the transmission silently.
         if limit is not None and float(limit.get("effort", "1")) <= 0.0:
             raise RobotSpecError(
                 f"urdf {path}: joint {joint_name!r} limit effort={limit.get('effort')!r} "

@@ -59,7 +59,7 @@ DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quatern
                 "attempts", "brake_engaged", "caught")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
                  "excitation", "controller_quaternion", "controller_angular_velocity",
-                 "gyro_bias_estimate", "invalid_count", "imu_bias")
+                 "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
 
 
 @dataclass
@@ -194,9 +194,11 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     c = s.controller
     has_controller = not isinstance(c, kinds.NoController)
     estimated = not isinstance(s.estimator, kinds.TrueState)
+    commands_brakes = any(x is not None for x in (s.jump, s.catch, s.brake_test))
     station = make_station(spec, StationConfig(
         plant=s.plant, motor=s.motor and has_controller, imus=estimated, imu_noise=s.sensors.noise,
-        encoders=estimated, brake=s.brake, disturbances=list(s.disturbances),
+        imu_config=s.sensors.imu,
+        encoders=estimated, brakes=commands_brakes, brake=s.brake, disturbances=list(s.disturbances),
         hold=HandHold(until=s.initial.hold_until), rocking=s.rocking, initial_state=x0,
         period=period), form=form)
     cube = station.cube
@@ -243,10 +245,12 @@ def build(s: Scenario, meshcat=None, form: str = "board",
                                 else "catch_supervisor.balance_enable")
         wiring.add(controller, **inputs)
         signals["fallen"] = f"{controller.name}.fallen"
+        if any(p.name == "reference_quaternion" for p in controller.outputs):
+            signals["reference_quaternion"] = f"{controller.name}.reference_quaternion"
         command_src = f"{controller.name}.torque"
         if s.jump is not None:
             b_idx = _brake_indices(spec, [0], f"{where}: jump")[0]
-            limit = torque_limit(c, cube)
+            limit = torque_limit(c, spec)
             supervisor = wiring.add(
                 JumpSupervisor(spec.num_wheels, wheel, edge_axle_frame(spec).rotation().matrix(), s.jump,
                                c.period, limit, num_brakes=len(spec.brakes), brake=b_idx),
@@ -280,7 +284,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         zero = b.AddSystem(ConstantVectorSource(np.zeros(cmd_in.size())))
         zero.set_name("motors_off")
         b.Connect(zero.get_output_port(), cmd_in)
-    if station.num_brakes:
+    if station.num_brakes and commands_brakes:
         brake_in = station.GetInputPort("brake_command")
         if s.jump is not None:
             b.Connect(ports["jump_supervisor.brake_command"], brake_in)
@@ -288,10 +292,8 @@ def build(s: Scenario, meshcat=None, form: str = "board",
             b.Connect(ports["catch_supervisor.brake_command"], brake_in)
         else:
             on = np.zeros(station.num_brakes)
-            t0 = 0.0
-            if s.brake_test is not None:
-                on[_brake_indices(spec, s.brake_test.brakes, f"{where}: brake_test")] = 1.0
-                t0 = s.brake_test.start
+            on[_brake_indices(spec, s.brake_test.brakes, f"{where}: brake_test")] = 1.0
+            t0 = s.brake_test.start
             if t0 > 0.0:  # off, then on from t0
                 traj = PiecewisePolynomial.ZeroOrderHold([0.0, t0, t0 + 1.0],
                                                          np.column_stack([0.0 * on, on, on]))
@@ -300,8 +302,8 @@ def build(s: Scenario, meshcat=None, form: str = "board",
                 cmd = b.AddSystem(ConstantVectorSource(on))
             cmd.set_name("brake_schedule")
             b.Connect(cmd.get_output_port(), brake_in)
-    elif s.brake_test is not None:
-        _brake_indices(spec, [], f"{where}: brake_test")
+    elif commands_brakes:
+        _brake_indices(spec, [], where)
 
     # Loggers.
     out_ports = {"plant_state": station.GetOutputPort("plant_state"),
@@ -316,7 +318,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         for k, imu in enumerate(station.imu_names):
             b.Connect(station.GetOutputPort(f"{imu}.bias"), mux.get_input_port(k))
         out_ports["imu_bias"] = mux.get_output_port()
-    if station.num_brakes and (s.jump is not None or s.catch is not None or s.brake_test is not None):
+    if station.num_brakes:
         out_ports["brake_engaged"] = station.GetOutputPort("brake_engaged")
     for name, src in signals.items():
         if src is not None:

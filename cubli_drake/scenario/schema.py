@@ -17,18 +17,20 @@ and what is allowed.  ``apply_overrides(scenario, ["controller.period=0.01"])`` 
 command line's ``--set``) goes through the same loader and the same validation.
 """
 
+import copy
 import math
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from ..control import config as kinds
 from ..control.config import Controller, Estimator
 from ..laws.base import LawError
 from ..laws.brake import BrakeConfig
+from ..laws.imu import ImuConfig
 from ..laws.supervisor import JumpConfig
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from ..model.robot import ROBOT_IDS
@@ -56,8 +58,11 @@ class InitialState:
 
 @dataclass
 class Sensors:
-    noise: bool = True  # MPU-6050 errors (cubli_drake.laws.imu) or ideal sampled sensors
+    noise: bool = True  # the IMUs' errors (``imu``), or ideal sampled sensors
     bias_window: float = 1.0  # s the estimators average the gyro at start-up
+    # Every IMU's error model (cubli_drake.laws.imu.ImuConfig; its rate is the spec's);
+    # absent: the MPU-6050's.
+    imu: Optional[ImuConfig] = None
 
 
 @dataclass
@@ -141,6 +146,22 @@ class Scenario:
     def validate(self) -> None:
         validate(self)
 
+    def __reduce__(self):
+        # Drake's config structs do not pickle: a scenario travels to a worker process as
+        # its YAML (the same typed loader reads it back).
+        return (scenario_from_yaml, (yaml_dump_typed(self),))
+
+    def __deepcopy__(self, memo):
+        new = Scenario.__new__(Scenario)
+        for f in fields(Scenario):
+            setattr(new, f.name, copy.deepcopy(getattr(self, f.name), memo))
+        return new
+
+
+def scenario_from_yaml(text: str) -> Scenario:
+    """A scenario from YAML text (no file, no validation: ``Scenario.validate``)."""
+    return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+
 
 def _bad(where: str, key: str, value, allowed) -> ScenarioError:
     return ScenarioError(f"{where}: {key}: {value!r} is not one of {', '.join(map(str, allowed))}")
@@ -198,6 +219,11 @@ def validate(s: Scenario) -> None:
             raise _bad(where, "controller.balance (on the ball pivot)", c.balance, ("corner",))
     if isinstance(c, kinds.FeedbackLinearization) and pivot == "hinge":
         raise _bad(where, f"plant.pivot (!{type(c).__name__} balances on a corner)", pivot, ("ball", "free"))
+    if s.sensors.imu is not None:
+        try:
+            s.sensors.imu.validate("sensors.imu")
+        except LawError as e:
+            raise ScenarioError(f"{where}: {e}") from None
     try:
         s.brake.validate("brake")
     except LawError as e:

@@ -24,6 +24,7 @@ plant is Drake C++ (no Python runs at every plant step): the pads' torque, the
 disturbance windows and the hand.  Build it with ``make_station(spec, config)``.
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
@@ -137,8 +138,10 @@ class StationConfig:
     plant: PlantConfig = field(default_factory=PlantConfig)
     motor: bool = True  # the motor and driver model (else the command is the actuation)
     imus: bool = True  # the spec's IMUs with their error laws
-    imu_noise: bool = True  # MPU-6050 errors, or ideal sampled sensors
+    imu_noise: bool = True  # the IMUs' errors (imu_config's), or ideal sampled sensors
+    imu_config: Optional[ImuConfig] = None  # the errors of every IMU; None: MPU-6050's
     encoders: bool = True
+    brakes: bool = True  # the spec's brake pads (their servo laws and torque)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     disturbances: List[Disturbance] = field(default_factory=list)
     hold: HandHold = field(default_factory=HandHold)
@@ -308,7 +311,9 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
         groups.setdefault(mount.rate, []).append(k)
     imu_outputs = {}  # imu name -> (law name, index in its law)
     for rate, members in groups.items():
-        configs = [ImuConfig(rate=rate) if config.imu_noise else ImuConfig.ideal(rate) for _ in members]
+        errors = config.imu_config if config.imu_config is not None else ImuConfig()
+        configs = [dataclasses.replace(errors, rate=rate) if config.imu_noise else ImuConfig.ideal(rate)
+                   for _ in members]
         names = [mounts[k].name for k in members]
         law_name = (f"{names[0]}_errors" if len(members) == 1
                     else f"imu_errors_{int(rate) if float(rate).is_integer() else rate}hz")
@@ -343,13 +348,13 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
                    noise="encoder_noise")
 
     # Brakes: the servo laws, their command an exported input.
-    brakes = spec.brakes
+    brakes = spec.brakes if config.brakes else []
     forces = []
     if brakes:
         cfg = config.brake
         cfg.validate("brake")
-        delays = [cfg.servo_delay or bs.servo_delay for bs in brakes]
-        holds = [cfg.hold_time or bs.hold_time for bs in brakes]
+        delays = [cfg.resolved(bs)[0] for bs in brakes]
+        holds = [cfg.resolved(bs)[2] for bs in brakes]
         from pydrake.systems.primitives import PassThrough
 
         command = b.AddSystem(PassThrough(len(brakes)))
@@ -446,7 +451,7 @@ def _pad_torque_system(b, station: Station, engaged_port, continuous: bool):
     plant, spec = cube.plant, cube.robot
     nq, nv = plant.num_positions(), plant.num_velocities()
     nb = len(spec.brakes)
-    joints = [plant.GetJointByName(bs.wheel_joint, cube.model) for bs in spec.brakes]
+    joints = [plant.GetJointByName(bs.wheel_joint, cube.model) for bs in spec.brakes]  # all of them
     pick = np.zeros((nb, nq + nv))
     for i, j in enumerate(joints):
         pick[i, nq + j.velocity_start()] = 1.0
@@ -468,7 +473,7 @@ def _pad_torque_system(b, station: Station, engaged_port, continuous: bool):
             gains.append(g)
             out[j.velocity_start()] = -g * on[i] * w[i]
         else:
-            T_b = cfg.friction_torque or bs.friction_torque
+            T_b = cfg.resolved(bs)[1]
             k = spec.wheel_joints.index(bs.wheel_joint)
             ws = slip_speed(cfg.slip_speed, T_b, plant.time_step(), float(axial[k]))
             out[j.velocity_start()] = pad_torque(on[i], w[i], T_b, ws, tanh)

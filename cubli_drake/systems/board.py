@@ -1,26 +1,33 @@
-"""A controller board: one LeafSystem per rate that runs a list of laws each tick.
+"""A board: one LeafSystem that runs a list of laws at one rate.
 
 Real firmware runs its blocks one after another in one loop at 5 ms; a ``Board`` does the
 same in one Drake system, instead of one system per block.  Drake charges every leaf
-system at every plant step, so a board keeps the diagram small; the laws are the same
-objects ``LawSystem`` wraps, and the two forms give the same trajectories bit for bit.
+system at every plant step, so a board keeps the diagram small.  ``LawSystem(law)`` is a
+board of one law whose ports carry the law's own port names: the same code, so the two
+forms give the same trajectories bit for bit.
 
 Semantics (Drake's, for discrete systems): at a tick every law's outputs are evaluated
 from the states before the tick (feedthrough outputs from their inputs, in dependency
 order), then every law updates from those values.  Inputs from outside the board (the
 station's samples, another board's outputs) are input ports named after their source;
-every law output is an output port named ``"law.output"``.  Each law keeps its own
-discrete state group.
+every law output is an output port named ``"law.output"`` (a law system: ``"output"``).
+Each law keeps its own discrete state group.
+
+Values are cached the Drake way: each law's outputs are computed by cache entries whose
+prerequisites are exactly what they read (the law's state; for its feedthrough outputs
+the cache entries or input ports they read; the time for its time outputs), so an output
+is recomputed only when something it depends on changed, however many ports read it.
 
 A ``TemplateSystem``: it converts to AutoDiffXd, so Drake's ``Linearize`` of a board
 differentiates the laws that run.
 """
 
 import functools
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Tuple
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 
@@ -48,9 +55,8 @@ def _plan(blocks):
                     externals.append((src, law.input_port(name).size))
                 r.append((name, -1, [e for e, _ in externals].index(src)))
         routes.append(r)
-    # Output order: a law with feedthrough outputs after the laws it reads (a cycle
-    # through feedthrough outputs is an algebraic loop).
-    order, state = [], {}
+    # A cycle through feedthrough outputs is an algebraic loop.
+    state = {}
 
     def visit(i, path):
         if state.get(i) == "done":
@@ -60,25 +66,45 @@ def _plan(blocks):
                              f"{' -> '.join(laws[k].name for k in path + [i])}")
         state[i] = "busy"
         if laws[i].feedthrough:
-            for _, j, _ in routes[i]:
-                if j >= 0:
+            for _, j, k in routes[i]:
+                if j >= 0 and laws[j].outputs[k].name in laws[j].feedthrough:
                     visit(j, path + [i])
         state[i] = "done"
-        order.append(i)
 
     for i in range(len(laws)):
         visit(i, [])
+    # The tick's evaluation order: a feedthrough law after the laws it reads.
+    order, seen = [], set()
+
+    def place(i):
+        if i in seen:
+            return
+        seen.add(i)
+        if laws[i].feedthrough:
+            for _, j, _ in routes[i]:
+                if j >= 0:
+                    place(j)
+        order.append(i)
+
+    for i in range(len(laws)):
+        place(i)
     return laws, routes, externals, order
+
+
+def _group(law, output: str) -> Tuple[bool, bool]:
+    """Which cache entry computes an output: (reads the inputs, reads the time)."""
+    return output in law.feedthrough, output in law.time_outputs
 
 
 @TemplateSystem.define("Board_")
 def Board_(T):
 
     class Impl(LeafSystem_[T]):
-        def _construct(self, name, blocks, converter=None):
+        def _construct(self, name, blocks, qualified: bool = True, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.set_name(name)
             self._blocks = list(blocks)
+            self._qualified = qualified
             laws, routes, externals, order = _plan(self._blocks)
             self.laws, self._routes, self._order = laws, routes, order
             self._is_float = T is float
@@ -92,95 +118,133 @@ def Board_(T):
                 self.DeclarePeriodicDiscreteUpdateEvent(laws[0].period, laws[0].offset, self._tick)
                 if any(law.initializes for law in laws):
                     self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-            # The laws each output needs evaluated (itself, and what its feedthrough reads).
-            self._cone = []
+            # One cache entry per law and per kind of output (state only, with inputs,
+            # with time), declared in dependency order so that a feedthrough entry can
+            # name the entries it reads as prerequisites.
+            self._cache: Dict[Tuple[int, Tuple[bool, bool]], object] = {}
+            done = set()
+
+            def declare(i):
+                if i in done:
+                    return
+                law = laws[i]
+                if law.feedthrough:
+                    for j, k in self._internal_sources(i):
+                        declare(j)
+                for key in dict.fromkeys(_group(law, p.name) for p in law.outputs):
+                    prereq = {self.xd_ticket()}
+                    if key[0]:  # what the law's inputs read: entries upstream, input ports
+                        for name, j, k in routes[i]:
+                            if j >= 0:
+                                prereq.add(self._cache[(j, _group(laws[j], laws[j].outputs[k].name))].ticket())
+                            else:
+                                prereq.add(self._ext_ports[k].ticket())
+                    if key[1]:
+                        prereq.add(self.time_ticket())
+                    self._cache[(i, key)] = self.DeclareCacheEntry(
+                        f"{law.name} outputs {key}",
+                        ValueProducer(allocate=lambda: Value[object](()),
+                                      calc=functools.partial(self._calc_outputs, i)),
+                        prerequisites_of_calc=prereq)
+                done.add(i)
+
             for i in range(len(laws)):
-                need, stack = set(), [i]
-                while stack:
-                    k = stack.pop()
-                    if k in need:
-                        continue
-                    need.add(k)
-                    if laws[k].feedthrough:
-                        stack += [j for _, j, _ in routes[k] if j >= 0]
-                self._cone.append([k for k in order if k in need])
+                declare(i)
+            # Each route as (input name, cache entry or None, output index or input port).
+            self._fast_routes = [
+                [(name, self._cache[(j, _group(laws[j], laws[j].outputs[k].name))], k) if j >= 0
+                 else (name, None, self._ext_ports[k]) for name, j, k in routes[i]]
+                for i in range(len(laws))]
             self.exported = []
             for i, law in enumerate(laws):
-                cone = self._cone[i]
-                # A feedthrough output reads the board's inputs (and the time) when some
-                # feedthrough law in its cone reads an input port (or a time output).
-                ext_in_cone = any(j < 0 for k in cone if laws[k].feedthrough for _, j, _ in routes[k])
-                timed_cone = any(laws[k].time_outputs for k in cone if k != i)
                 for o, p in enumerate(law.outputs):
-                    prereq = {self.xd_ticket()}
-                    if p.name in law.feedthrough:
-                        if ext_in_cone:
-                            prereq.add(self.all_input_ports_ticket())
-                        if timed_cone:
-                            prereq.add(self.time_ticket())
-                    if p.name in law.time_outputs:
-                        prereq.add(self.time_ticket())
                     spec = f"{law.name}.{p.name}"
-                    self.DeclareVectorOutputPort(spec, p.size, functools.partial(self._calc, i, o),
-                                                 prerequisites_of_calc=prereq)
+                    entry = self._cache[(i, _group(law, p.name))]
+                    self.DeclareVectorOutputPort(spec if qualified else p.name, p.size,
+                                                 functools.partial(self._calc_port, entry, o),
+                                                 prerequisites_of_calc={entry.ticket()})
                     self.exported.append(spec)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.get_name(), other._blocks, converter=converter)
+            Impl._construct(self, other.get_name(), other._blocks, other._qualified,
+                            converter=converter)
+
+        @property
+        def law(self):
+            """The law of a one-law board (a ``LawSystem``)."""
+            if len(self.laws) != 1:
+                raise AttributeError(f"board {self.get_name()!r} runs {len(self.laws)} laws; use .laws")
+            return self.laws[0]
+
+        def _internal_sources(self, i):
+            return [(j, k) for _, j, k in self._routes[i] if j >= 0]
 
         # ------------------------------------------------------------------ values
-        def _states(self, context):
-            return [context.get_discrete_state(g).CopyToVector() if g >= 0 else np.zeros(0)
-                    for g in self._group]
+        def _state(self, context, i):
+            g = self._group[i]
+            return context.get_discrete_state(g).CopyToVector() if g >= 0 else np.zeros(0)
 
         def _signal(self, v):
             if self._is_float:
+                if type(v) is np.ndarray and v.dtype == np.float64 and v.flags.c_contiguous:
+                    return v
                 return np.ascontiguousarray(v, dtype=float)
             return np.asarray(v, dtype=object)
 
-        def _inputs(self, i, outs, ext, context):
+        def _inputs(self, context, i):
+            """Law i's inputs, from the cache entries upstream and the input ports."""
             u = {}
-            for name, j, k in self._routes[i]:
-                if j >= 0:
-                    u[name] = outs[j][k]
-                else:
-                    v = ext[k]
-                    if v is None:
-                        v = ext[k] = self._ext_ports[k].Eval(context)
-                    u[name] = v
+            for name, entry, k in self._fast_routes[i]:
+                u[name] = k.Eval(context) if entry is None else entry.Eval(context)[k]
             return u
 
-        def _outputs(self, laws_to_eval, xs, context, t):
-            """Each listed law's outputs (in dependency order), and the inputs read."""
-            outs: Dict[int, tuple] = {}
-            us: Dict[int, dict] = {}
+        def _calc_outputs(self, i, context, value):
+            law = self.laws[i]
+            u = self._inputs(context, i) if law.feedthrough else {}
+            y = law.output(self._state(context, i), u, context.get_time())
+            value.set_value(tuple(self._signal(v) for v in y))
+
+        def _calc_port(self, entry, o, context, output):
+            output.SetFromVector(entry.Eval(context)[o])
+
+        def _run(self, context, discrete_state, initializing: bool):
+            """A tick: every law's outputs from the states before it (in Python, in
+            dependency order: the same law calls the cache entries make), then every
+            law's update."""
+            t = context.get_time()
+            laws, routes = self.laws, self._routes
+            xs = [context.get_discrete_state(g).CopyToVector() if g >= 0 else np.zeros(0)
+                  for g in self._group]
             ext = [None] * len(self._ext_ports)
-            for i in laws_to_eval:
-                law = self.laws[i]
+            outs = [None] * len(laws)
+            us = [None] * len(laws)
+
+            def inputs(i):
+                u = {}
+                for name, j, k in routes[i]:
+                    if j >= 0:
+                        u[name] = outs[j][k]
+                    else:
+                        v = ext[k]
+                        if v is None:
+                            v = ext[k] = self._ext_ports[k].Eval(context)
+                        u[name] = v
+                return u
+
+            signal = self._signal
+            for i in self._order:
+                law = laws[i]
                 if law.feedthrough:
-                    us[i] = self._inputs(i, outs, ext, context)
+                    us[i] = inputs(i)
                     y = law.output(xs[i], us[i], t)
                 else:
                     y = law.output(xs[i], {}, t)
-                outs[i] = tuple(self._signal(v) for v in y)
-            return outs, us, ext
-
-        def _calc(self, i, o, context, output):
-            xs = self._states(context)
-            outs, _, _ = self._outputs(self._cone[i], xs, context, context.get_time())
-            output.SetFromVector(outs[i][o])
-
-        def _run(self, context, discrete_state, initializing: bool):
-            t = context.get_time()
-            xs = self._states(context)
-            outs, us, ext = self._outputs(self._order, xs, context, t)
-            for i, law in enumerate(self.laws):
+                outs[i] = tuple(signal(v) for v in y)
+            for i, law in enumerate(laws):
                 g = self._group[i]
                 if g < 0 or (initializing and not law.initializes):
                     continue
-                u = us.get(i)
-                if u is None:
-                    u = self._inputs(i, outs, ext, context)
+                u = us[i] if us[i] is not None else inputs(i)
                 x = law.initialize(xs[i], u, t) if initializing else law.update(xs[i], u, t)
                 discrete_state.set_value(g, x)
 
@@ -194,3 +258,10 @@ def Board_(T):
 
 
 Board = Board_[None]
+
+
+def LawSystem(law):
+    """One law as one LeafSystem: an input port per law input and an output port per law
+    output, under the law's own port names (a board of that one law)."""
+    system = Board(law.name, [(law, {p.name: p.name for p in law.inputs})], False)
+    return system

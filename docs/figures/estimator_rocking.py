@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cubli_drake.estimator_study import run_estimator_study  # noqa: E402
+from cubli_drake.experiments.estimator_study import run_estimator_study  # noqa: E402
 
 LABELS = {
     "ahrs": "AHRS, one IMU (paper 000)",

@@ -3,9 +3,7 @@
 Run: .venv/bin/python docs/figures/make_figures.py   (about a minute)
 """
 
-import copy
 import json
-import math
 from pathlib import Path
 
 import matplotlib
@@ -14,17 +12,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cubli_drake.scenario import diagrams_dir, load_scenario  # noqa: E402
-from cubli_drake.simulate import simulate  # noqa: E402
-from cubli_drake.sweep import RPM, jump_threshold  # noqa: E402
-from cubli_drake.viz import plot_response  # noqa: E402
+from cubli_drake.control import config as kinds  # noqa: E402
+from cubli_drake.experiments.sweep import jump_threshold  # noqa: E402
+from cubli_drake.scenario.run import run  # noqa: E402
+from cubli_drake.scenario.schema import diagrams_dir, load_scenario  # noqa: E402
+from cubli_drake.viz.figures import plot_response  # noqa: E402
 
 HERE = Path(__file__).parent
 
 
 def response(name):
     s = load_scenario(diagrams_dir() / f"{name}.yaml")
-    r = simulate(s)
+    r = run(s)
     plot_response(r, HERE / f"{name}.png", title=s.description)
     return r.summary()
 
@@ -34,11 +33,12 @@ def exp3():
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     rows = []
     for torque, ax in ((0.2, axes[0]), (0.5, axes[1])):
-        for ctrl, style in (("feedback_linearization", "C0"), ("euler_pd", "C3")):
+        for kind, style in ((kinds.FeedbackLinearization, "C0"), (kinds.EulerPd, "C3")):
             s = load_scenario(diagrams_dir() / "cubli_usp_disturbance.yaml")
-            s.controller.type = ctrl
+            s.controller = kind(period=s.controller.period)
+            ctrl = s.controller.kind
             s.disturbances[0].torque = [torque, torque, 0.0]
-            r = simulate(s)
+            r = run(s)
             out = r.summary()
             rows.append({"torque_Nm": torque, "controller": ctrl, "peak_tilt_deg": out["max_tilt_deg"],
                          "recovered": out["balanced"]})

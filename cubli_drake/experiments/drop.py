@@ -1,25 +1,28 @@
 """Drop a cube on the floor with the motors off: the first check of the contact model.
 
-``cubli-drake demo`` runs this for every robot until the jump-up demo replaces it, and
-the tests use it to show that a free cube comes to rest on a face.
+``cubli-drake demo`` ran this for every robot until the jump-up demo replaced it, and
+the tests use it to show that a free cube comes to rest on a face.  The drop is a
+Scenario (``drop_scenario``): the free pivot, no controller, released at rest from an
+``initial.orientation`` with its lowest point ``initial.height`` above the floor
+(``cubli_drake.scenario.builder.initial_plant_state``), the plant state logged at every
+plant step.
 """
 
+import math
 import sys
-import time
 from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from pydrake.common import RandomGenerator
-from pydrake.math import RigidTransform
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
-from pydrake.common.eigen_geometry import Quaternion
 
-from . import physics
-from .plant import PlantConfig, add_cube_plant
-from .robots import RobotSpec, load_robot
+from ..control.config import NoController
+from ..model import physics
+from ..model.plant import PlantConfig
+from ..model.robot import RobotSpec
+from ..scenario.builder import build
+from ..scenario.run import run_diagram
+from ..scenario.schema import InitialState, Scenario
+from .common import scenario_robot
 
 
 @dataclass
@@ -77,6 +80,33 @@ def random_orientation(seed: int) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def drop_scenario(robot: "str | RobotSpec", height: float = 0.30,
+                  quaternion_wxyz: Optional[np.ndarray] = None, seed: int = 0,
+                  duration: float = 3.0, config: Optional[PlantConfig] = None) -> Scenario:
+    """The drop as a Scenario: released at rest from ``quaternion_wxyz`` (default: a random
+    orientation from ``seed``) with its lowest point ``height`` [m] above the floor."""
+    config = config or PlantConfig.of("free")
+    if config.pivot != "free":
+        raise ValueError(f"pivot: a drop needs the 'free' pivot, got {config.pivot!r}")
+    if not (height >= 0.0 and np.isfinite(height)):
+        raise ValueError(f"height: {height!r} must be a non-negative distance in metres")
+    if not (duration > 0.0 and np.isfinite(duration)):
+        raise ValueError(f"duration: {duration!r} must be positive")
+    q = np.asarray(quaternion_wxyz if quaternion_wxyz is not None else random_orientation(seed), float)
+    name = robot.name if isinstance(robot, RobotSpec) else str(robot)
+    return Scenario(
+        name=f"drop_{name}_{seed}",
+        robot=scenario_robot(robot),
+        plant=config,
+        random_seed=seed,
+        duration=duration,
+        controller=NoController(),
+        initial=InitialState(equilibrium="lying", orientation=[float(v) for v in q / np.linalg.norm(q)],
+                             height=float(height)),
+        log_period=config.time_step if config.time_step > 0 else 1e-3,
+    )
+
+
 def simulate_drop(
     robot: "str | RobotSpec",
     height: float = 0.30,
@@ -87,55 +117,15 @@ def simulate_drop(
     meshcat=None,
 ) -> DropResult:
     """Release the cube at rest with its lowest point ``height`` above the floor."""
-    spec = load_robot(robot)
-    config = config or PlantConfig(pivot="free")
-    if config.pivot != "free":
-        raise ValueError(f"pivot: a drop needs the 'free' pivot, got {config.pivot!r}")
-    if not (height >= 0.0 and np.isfinite(height)):
-        raise ValueError(f"height: {height!r} must be a non-negative distance in metres")
-    if not (duration > 0.0 and np.isfinite(duration)):
-        raise ValueError(f"duration: {duration!r} must be positive")
-    builder = DiagramBuilder()
-    cube = add_cube_plant(builder, spec, config)
+    s = drop_scenario(robot, height, quaternion_wxyz, seed, duration, config)
+    sd = build(s, meshcat, logs=("plant_state",))
+    r = run_diagram(sd, meshcat=meshcat)
+    cube = sd.cube
     plant = cube.plant
-    zero = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuators())))
-    zero.set_name("motors_off")
-    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
-    period = config.time_step if config.time_step > 0 else 1e-3
-    logger = LogVectorOutput(plant.get_state_output_port(), builder, period)
-    logger.set_name("state_logger")
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer
-
-        MeshcatVisualizer.AddToBuilder(builder, cube.scene_graph, meshcat)
-    diagram = builder.Build()
-
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(seed))  # then the pose: it resets it
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    q = quaternion_wxyz if quaternion_wxyz is not None else random_orientation(seed)
-    R = RigidTransform(Quaternion(np.asarray(q) / np.linalg.norm(q)), np.zeros(3))
-    plant.SetFreeBodyPose(plant_context, cube.body, R)
-    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
-    lift = height - physics.lowest_point_height(cube, plant_context)
-    plant.SetFreeBodyPose(
-        plant_context, cube.body, RigidTransform(R.rotation(), [0.0, 0.0, lift])
-    )
-    energy_initial = physics.total_energy(cube, plant_context)
-
-    if meshcat is not None:
-        meshcat.StartRecording()
-    start = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - start
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-
-    log = logger.FindLog(context)
-    times, states = log.sample_times(), log.data()
+    times, states = r.times, r.states
     scratch = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(scratch, sd.initial_state)
+    energy_initial = physics.total_energy(cube, scratch)
     energy = np.empty(len(times))
     lowest = np.empty(len(times))
     for k in range(len(times)):
@@ -146,13 +136,13 @@ def simulate_drop(
     face, angle = physics.face_down(cube, scratch)
     v = plant.EvalBodySpatialVelocityInWorld(scratch, cube.body)
     final_speed = float(
-        np.linalg.norm(v.translational()) + np.linalg.norm(v.rotational()) * spec.cube_side * np.sqrt(3)
+        np.linalg.norm(v.translational()) + np.linalg.norm(v.rotational()) * sd.spec.cube_side * math.sqrt(3)
     )
     return DropResult(
-        robot=spec.name,
+        robot=sd.spec.name,
         height=height,
         duration=duration,
-        time_step=config.time_step,
+        time_step=s.plant.time_step,
         rest_face=face,
         rest_face_angle_deg=float(np.degrees(angle)),
         final_speed=final_speed,
@@ -161,7 +151,7 @@ def simulate_drop(
         energy_max=float(energy.max()),
         energy_final=float(energy[-1]),
         nan_free=bool(np.all(np.isfinite(states))),
-        wall_time_s=wall,
+        wall_time_s=r.wall_time_s,
         times=times,
         energy=energy,
         lowest=lowest,

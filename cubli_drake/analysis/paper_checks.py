@@ -5,7 +5,7 @@ eigenvectors (eq. 15); section 3.4 a zero-order-hold discretization (A_d, B_d) (
 Neither says its horizon or its period (the text says it "normalizes T_d = 1" but uses
 T_d = 5 ms in section 5).  This module builds the paper's three-state model from Drake's
 linearization of cube1d upright on its hinge, and compares; ``python -m
-cubli_drake.paper_checks`` prints the table that docs/paper-notes.md quotes.
+cubli_drake.analysis.paper_checks`` prints the table that docs/paper-notes.md quotes.
 
 Paper 000's model (eqs. 11-12): x = [theta_P, theta_P_dot, theta_W_dot] (the wheel speed
 relative to the body) and u the motor current, the wheel torque being K_t u (its B has
@@ -20,8 +20,10 @@ from typing import List, Optional
 import numpy as np
 import scipy.linalg
 
-from .analysis import controllability_gramian, linearize
-from .control.lqr import zoh  # (A_d, B_d) by expm([[A, B], [0, 0]] h)
+from ..model.linear import linearize, zoh  # zoh: (A_d, B_d) by expm([[A, B], [0, 0]] h)
+from ..model.plant import GRAVITY
+from ..model.robot import load_robot
+from .linear import controllability_gramian
 
 # Paper 000 eq. (13), (14), (15), (18), as printed.
 W_C_PRINTED = np.array([[0.001, 0.0, -0.003], [0.0, 0.2367, -3.8605], [-0.003, -3.8605, 65.3239]])
@@ -44,15 +46,14 @@ class PaperModel:
 
 def paper000_model(joint_damping: bool = True) -> PaperModel:
     """cube1d upright on the hinge, reduced to [theta_P, theta_P_dot, theta_W_dot], u = current."""
-    from .robots import load_robot
-
-    lin = linearize("cube1d", "hinge", "upright", time_step=0.0, joint_damping=joint_damping)
+    spec = load_robot("cube1d")
+    lin = linearize(spec, "hinge", "upright", time_step=0.0, joint_damping=joint_damping)
     names = lin.state_names
     keep = [names.index("pivot_hinge_q"), names.index("pivot_hinge_w"), names.index("wheel_joint_w")]
     dropped = names.index("wheel_joint_q")
     if np.any(lin.A[:, dropped] != 0.0):  # the reduction is exact only if nothing uses it
         raise AssertionError(f"the plant's dynamics depend on the wheel angle: {lin.A[:, dropped]}")
-    kt = load_robot("cube1d").motor.torque_constant  # N m / A; paper 000 Table 1
+    kt = spec.motor.torque_constant  # N m / A; paper 000 Table 1
     return PaperModel(A=lin.A[np.ix_(keep, keep)], B=lin.B[keep, :] * kt, torque_constant=kt)
 
 
@@ -137,8 +138,6 @@ def model_behind_eq18(period: float = 0.02) -> dict:
     I = m g l / A(2,1) = C_P / -A(2,2) = K_t / -B(2), with Table 1's m g l, C_P, K_t.
     A_d(1,2) = 0.0202 ~ h points to h ~ 20 ms.
     """
-    from .robots import load_robot
-
     A = scipy.linalg.logm(A_D_PRINTED).real / period
     n = 3
     M = np.zeros((2 * n, 2 * n))
@@ -149,8 +148,6 @@ def model_behind_eq18(period: float = 0.02) -> dict:
     structured[0] = [0.0, 1.0, 0.0]
     Ad, Bd = zoh(structured, B.reshape(3, 1), period)
     spec = load_robot("cube1d")
-    from .plant import GRAVITY
-
     mgl = (0.723 * 0.095 + 0.162 * 0.11) * GRAVITY  # paper 000 Table 1: m_P l_P + m_w l_w
     inertia = {"from A(2,1)": mgl / A[1, 0],
                "from A(2,2)": spec.pivot_damping / -A[1, 1],

@@ -1,50 +1,29 @@
-"""Region of attraction of an edge-balancing cube, two ways (issue #6).
+"""The certified region of attraction: a quadratic Lyapunov function V(x) = x' P x whose
+sublevel set {V <= rho} is proven, by sum-of-squares programs that Drake's
+``RegionOfAttraction`` solves on polynomial models of the closed loop, to lie in the
+region of attraction of the edge-balancing LQR (issue #6).
 
-``roa_analysis(scenario)`` answers "from how far off upright does the controller bring the
-cube back?" for a hinge scenario with the LQR (``diagrams/cube1d_edge_lqr.yaml``)::
-
-    result = roa_analysis("diagrams/cube1d_edge_lqr.yaml", progress=True)
-    result.summary()["roa_certified_deg"], result.summary()["roa_empirical_deg"]
-    plot_roa_slice(result)          # docs/figures/roa_cube1d.png
-
-(a) Certified (``roa_certified_deg``): a quadratic Lyapunov function V(x) = x' P x whose
-    sublevel set {V <= rho} is proven, by sum-of-squares programs that Drake's
-    ``RegionOfAttraction`` solves on polynomial models of the closed loop, to lie in the
-    region of attraction.  The number is the largest initial tilt with zero rate and wheel
-    speed inside the set: sqrt(rho / P[0, 0]).
-(b) Empirical (``roa_empirical_deg``): the scenario's own diagram (discrete plant, motor
-    model with its current and voltage limits, the LQR at its period, everything
-    nonlinear) simulated from initial tilts at rest; the largest tilt that ends
-    ``balanced``, bisected to ``resolution_deg`` (0.1 deg).  Runs go to a process pool on
-    all local cores (spawn context: fork of Drake's threaded parent can deadlock).
-
-The polynomial model (``EdgeModel``), on x = (theta, theta', w) with w the wheel speed
-    Paper 000 eq. (3) with the plant's own numbers:
-
-        [I_C   a I_W] [theta'']   [m l g sin(theta) - C_P theta']
-        [a I_W   I_W] [w'     ] = [u - C_w w                    ]
-
-    I_C = I_C^O the whole robot's moment about the axle, wheel rigid; I_W the wheel's
-    axial moment; a = +-1 the wheel axis along the axle; m l the mass times the centre of
-    mass's distance from the axle (``plant.mass_properties``); C_P, C_w the spec's pivot
-    damping and wheel viscous friction (the plant's joint damping).  Eq. (3) as printed
-    divides by I_C^O; the plant's mass matrix above gives I_C^O - I_W
-    (docs/paper-notes.md).  sin(theta) becomes its Taylor polynomial T_n, n =
-    ``taylor_order`` (3).  Tests check the model's Jacobian against Drake's ``linearize``
-    and its exact-sin dynamics against the plant's ``EvalTimeDerivatives``.  The wheel
-    angle is left out: nothing depends on it and the LQR does not feed it back.
+The polynomial model, on x = (theta, theta', w) with w the wheel speed
+    ``cubli_drake.model.reduced.EdgeModel`` (paper 000 eq. (3) with the plant's own
+    numbers: I_C^O, I_W, m l from ``cubli_drake.model.plant.mass_properties``, C_P and C_w
+    the spec's pivot damping and wheel viscous friction, the plant's joint damping), in
+    which sin(theta) becomes its Taylor polynomial T_n, n = ``taylor_order`` (3).  Tests
+    check the model's Jacobian against Drake's ``linearize`` and its exact-sin dynamics
+    against the plant's ``EvalTimeDerivatives``.  The wheel angle is left out: nothing
+    depends on it and the LQR does not feed it back.
 
 What the certificate covers, and how the non-polynomial parts are handled
     The loop is continuous time with the true state: the controller's 5 ms sampling, the
     discrete plant's one-step torque delay and the motor's electrical lag are not in it
-    (the empirical sweep has them all).  Two parts of the loop are not polynomial; both
-    are bounded, not ignored:
+    (the empirical sweep, ``cubli_drake.analysis.roa.empirical``, has them all).  Two
+    parts of the loop are not polynomial; both are bounded, not ignored:
 
     - Input saturation.  The delivered torque for a command v is v while |v| is within
       u_eff(w) = min(torque limit, K_t (V_s - K_e |w|) / R_m) (the compensated voltage
-      driver loses torque to back-EMF; a torque motor has a flat limit), and has v's sign
-      and at least u_eff otherwise.  So in the slab |K x| <= u_eff(w_b) / alpha with
-      |w| <= w_b it is phi v with phi in [alpha, 1] (a sector bound).
+      driver loses torque to back-EMF, paper 000 eqs. (4)-(5); a torque motor has a flat
+      limit), and has v's sign and at least u_eff otherwise.  So in the slab
+      |K x| <= u_eff(w_b) / alpha with |w| <= w_b it is phi v with phi in [alpha, 1]
+      (a sector bound).
     - Taylor truncation.  For |theta| <= theta_b, sin(theta) = T_n(theta) + psi theta with
       |psi| <= c = theta_b^(n+1) / (n+2)! (Lagrange remainder).
 
@@ -81,35 +60,39 @@ Solvers: Clarabel, else CSDP, else SCS (``pick_solver``; open source, no license
 Clarabel certifies the shipped scenario on drake 1.51 and 1.58; on 1.58 SCS's solution
 of the saturated vertices fails Drake's certificate check (too inaccurate).
 
-Not supported (NotImplementedError): other pivots and equilibria, robots with more than
-one wheel or a wheel off the axle direction, wheel Coulomb/drag friction, jumps, the PID
-and the LQR with its tilt integrator.  With integrators the loop has a line of
-equilibria (the integral and the wheel speed trade off: u = C_w w), so the closed
-loop's linearization has an eigenvalue 0 and there is no asymptotically stable point to
-certify; the empirical sweep alone (``empirical_roa``) still works for any scenario.
+Not supported (NotImplementedError, ``SUPPORTED``): other pivots and equilibria, robots
+with more than one wheel (the edge model itself takes cubli_eth, whose two other wheels
+turn with the body; the certificate's loop and gain extraction are written for one) or a
+wheel off the axle direction, wheel Coulomb/drag friction, jumps, catches, brake tests,
+excitations, the PID and the LQR with its tilt integrator.  With integrators the loop
+has a line of equilibria (the integral and the wheel speed trade off: u = C_w w), so the
+closed loop's linearization has an eigenvalue 0 and there is no asymptotically stable
+point to certify; the empirical sweep alone (``empirical_roa``) still works for any
+scenario.
 """
 
 from __future__ import annotations
 
-import copy
 import math
-import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .parallel import JobRunner
+from ...control.lqr import design_lqr
+from ...model.reduced import EdgeModel, ReducedModelError
+from ...scenario.builder import resolve_robot
+from ...scenario.schema import Scenario
+from ...station.drive import torque_constants, voltage_constants
+from .common import as_scenario, finite, report
 
 SOLVER_PREFERENCE = ("Clarabel", "CSDP", "SCS")
 _SOLVER_CLASSES = {"Clarabel": "ClarabelSolver", "CSDP": "CsdpSolver", "SCS": "ScsSolver"}
-SUPPORTED = ("a hinge scenario at the upright equilibrium with controller.type lqr "
+SUPPORTED = ("a hinge scenario at the upright equilibrium with controller !Lqr "
              "(no integrator), a robot with one wheel along the axle (cube1d) and no wheel "
-             "Coulomb/drag friction, jump disabled")
+             "Coulomb/drag friction, no jump, catch, brake test or excitation")
 STATE_NAMES = ("theta", "theta_dot", "wheel_speed")
-DEFAULT_FIGURE = Path(__file__).resolve().parent.parent / "docs" / "figures" / "roa_cube1d.png"
 
 
 # ------------------------------------------------------------------------------ solvers
@@ -136,7 +119,7 @@ def _solver(name: str):
     return getattr(solvers, _SOLVER_CLASSES[name])()
 
 
-# ------------------------------------------------------------------------------- model
+# ------------------------------------------------------------------- the polynomial loop
 
 
 def taylor_sin(theta, order: int):
@@ -152,77 +135,6 @@ def taylor_sin(theta, order: int):
 def taylor_remainder_slope(theta_bound: float, order: int) -> float:
     """c with |sin t - T_n(t)| <= c |t| for |t| <= theta_bound: theta_b^(n+1) / (n+2)!."""
     return theta_bound ** (order + 1) / math.factorial(order + 2)
-
-
-@dataclass(frozen=True)
-class EdgeModel:
-    """A cube on its edge axle with one reaction wheel along the axle (module docstring)."""
-
-    robot: str
-    inertia: float  # I_C^O about the axle, wheel rigid [kg m^2]
-    wheel_inertia: float  # I_W, the wheel's axial moment [kg m^2]
-    coupling: float  # a: the wheel axis . the axle (+-1)
-    ml: float  # m l [kg m]
-    gravity: float  # [m/s^2]
-    pivot_damping: float  # C_P [N m s/rad]
-    wheel_damping: float  # C_w [N m s/rad]
-    lying_angle: float  # |hinge angle| at which a face reaches the floor [rad]
-
-    @staticmethod
-    def from_robot(robot, joint_damping: bool = True, gravity: Optional[float] = None) -> "EdgeModel":
-        """The model's terms from the robot's MultibodyPlant (``mass_properties``)."""
-        from .plant import GRAVITY, PlantConfig, build_cube_diagram, mass_properties
-        from .robots import load_robot
-
-        spec = load_robot(robot)
-        mp = mass_properties(spec)
-        _, cube = build_cube_diagram(spec, PlantConfig(pivot="hinge", time_step=0.0))
-        axle = cube.X_BM.rotation().matrix()[:, 0]  # the hinge axis, in the body frame
-        along = [i for i, a in enumerate(mp.wheel_axes_B) if abs(float(a @ axle)) > 1 - 1e-9]
-        if spec.num_wheels != 1 or len(along) != 1:
-            raise NotImplementedError(
-                f"roa: robot {spec.name!r} has {spec.num_wheels} wheels, {len(along)} along "
-                f"the axle; supported: {SUPPORTED}")
-        k = along[0]
-        com = mp.p_BoBcm - (mp.p_BoBcm @ axle) * axle  # from the axle
-        return EdgeModel(
-            robot=spec.name,
-            inertia=float(axle @ mp.I_O @ axle),
-            wheel_inertia=float(mp.wheel_axial[k]),
-            coupling=float(np.sign(mp.wheel_axes_B[k] @ axle)),
-            ml=float(mp.mass * np.linalg.norm(com)),
-            gravity=GRAVITY if gravity is None else float(gravity),
-            pivot_damping=float(spec.pivot_damping) if joint_damping else 0.0,
-            wheel_damping=float(spec.wheel_friction.viscous) if joint_damping else 0.0,
-            lying_angle=float(min(abs(a) for a in cube.lying_angles)),
-        )
-
-    def mass_matrix(self) -> np.ndarray:
-        c = self.coupling * self.wheel_inertia
-        return np.array([[self.inertia, c], [c, self.wheel_inertia]])
-
-    def accelerations(self, sin_theta, rate, wheel_speed, torque):
-        """(theta'', w') from sin(theta) (or its polynomial), the rates and the wheel
-        torque; numpy arrays or pydrake.symbolic Expressions."""
-        Minv = np.linalg.inv(self.mass_matrix())
-        g1 = self.ml * self.gravity * sin_theta - self.pivot_damping * rate
-        g2 = torque - self.wheel_damping * wheel_speed
-        return Minv[0, 0] * g1 + Minv[0, 1] * g2, Minv[1, 0] * g1 + Minv[1, 1] * g2
-
-    def linear(self) -> Tuple[np.ndarray, np.ndarray]:
-        """(A, B) on (theta, theta', w) with input u: the Jacobian at upright."""
-        Minv = np.linalg.inv(self.mass_matrix())
-        G = Minv @ [self.ml * self.gravity, 0.0]
-        D = Minv @ np.diag([self.pivot_damping, self.wheel_damping])
-        A = np.array([[0.0, 1.0, 0.0],
-                      [G[0], -D[0, 0], -D[0, 1]],
-                      [G[1], -D[1, 0], -D[1, 1]]])
-        return A, np.array([0.0, Minv[0, 1], Minv[1, 1]])
-
-    @property
-    def pendulum_rate(self) -> float:
-        """The upright's unstable pole without damping, sqrt(A[1, 0]) [rad/s]."""
-        return math.sqrt(max(self.linear()[0][1, 0], 1e-12))
 
 
 @dataclass
@@ -292,41 +204,44 @@ def closed_loop_from_scenario(scenario, gain: str = "continuous") -> ClosedLoop:
     """The closed loop that ``certify`` analyses, for a hinge LQR scenario.
 
     gain: ``continuous`` (default) designs the LQR in continuous time with the scenario's
-    weights, ``design_lqr(robot, "hinge", "upright", period=0.0)``, the natural gain for
+    weights, ``design_lqr(spec, "hinge", "upright", period=0.0)``, the natural gain for
     a continuous-time certificate; ``scenario`` takes the gain the scenario's controller
-    runs (the discrete design at its period unless lqr_continuous), applied continuously.
+    runs (the discrete design at its period unless ``continuous``), applied continuously.
     """
-    from .control.lqr import design_lqr
-    from .robots import load_robot
-
     if gain not in ("continuous", "scenario"):
         raise ValueError(f"gain: {gain!r} is not 'continuous' or 'scenario'")
-    s = _as_scenario(scenario)
-    _check_supported(s)
-    spec = load_robot(s.robot)
+    s = as_scenario(scenario)
+    check_supported(s)
+    spec = resolve_robot(s)
     if spec.wheel_friction.coulomb != 0.0 or spec.wheel_friction.drag != 0.0:
         raise NotImplementedError(f"roa: robot {spec.name!r} has wheel Coulomb/drag friction "
                                   f"(not polynomial); supported: {SUPPORTED}")
-    model = EdgeModel.from_robot(spec, s.plant.joint_damping, s.plant.gravity)
+    if spec.num_wheels != 1:
+        raise NotImplementedError(f"roa: robot {spec.name!r} has {spec.num_wheels} wheels; "
+                                  f"supported: {SUPPORTED}")
+    try:
+        model = EdgeModel.from_robot(spec, s.plant.joint_damping, s.plant.gravity)
+    except ReducedModelError as e:
+        raise NotImplementedError(f"roa: {e}; supported: {SUPPORTED}") from None
     c = s.controller
+    # The controller's clip (control.factory.torque_limit), and the URDF effort limit on
+    # the actuation.
     limit = c.torque_limit or spec.motor.torque_limit or math.inf
-    if spec.motor.torque_limit > 0:  # also the URDF effort limit on the actuation
+    if spec.motor.torque_limit > 0:
         limit = min(limit, spec.motor.torque_limit)
     stall, slope = math.inf, 0.0
     if s.motor:
-        from .control.motor import torque_constants, voltage_constants
-
         if spec.motor.model == "voltage":
-            vc = voltage_constants(spec.motor, "si")  # what make_motor builds by default
+            vc = voltage_constants(spec.motor, "si")  # what station.drive.make_motor builds
             stall = vc.stall_torque
             slope = vc.torque_constant * vc.back_emf_constant / vc.resistance
             limit = min(limit, vc.torque_constant * vc.max_current)
         else:
             limit = min(limit, torque_constants(spec.motor).max_torque)
-    period = 0.0 if (gain == "continuous" or c.lqr_continuous) else c.period
-    d = design_lqr(spec, "hinge", "upright", period=period, weights=c.lqr_weights)
+    period = 0.0 if (gain == "continuous" or c.continuous) else c.period
+    d = design_lqr(spec, "hinge", "upright", period=period, weights=c.weights)
     names = d.state_names
-    wheel = spec.wheel_joints[0]
+    wheel = spec.wheel_joints[model.wheel_index]
     K = np.asarray(d.K[0, [names.index("pivot_hinge_q"), names.index("pivot_hinge_w"),
                            names.index(f"{wheel}_w")]], float)
     if d.K[0, names.index(f"{wheel}_q")] != 0.0:
@@ -335,24 +250,20 @@ def closed_loop_from_scenario(scenario, gain: str = "continuous") -> ClosedLoop:
                       fall_limit=math.radians(c.fall_limit_deg))
 
 
-def _as_scenario(scenario):
-    from .scenario import Scenario, load_scenario
-
-    return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-
-
-def _check_supported(s) -> None:
+def check_supported(s: Scenario) -> None:
+    """NotImplementedError naming what the certificate does not cover (``SUPPORTED``)."""
     problems = []
     if s.plant.pivot != "hinge":
         problems.append(f"plant.pivot {s.plant.pivot!r}")
     if s.initial.equilibrium != "upright":
         problems.append(f"initial.equilibrium {s.initial.equilibrium!r}")
-    if s.controller.type != "lqr":
-        problems.append(f"controller.type {s.controller.type!r}")
-    elif s.controller.lqr_integrator:
-        problems.append("controller.lqr_integrator (a line of equilibria: no stable point)")
-    if s.jump.enabled:
-        problems.append("jump.enabled")
+    if s.controller.kind != "lqr":
+        problems.append(f"controller.kind {s.controller.kind!r}")
+    elif s.controller.integrator:
+        problems.append("controller.integrator (a line of equilibria: no stable point)")
+    for key in ("jump", "catch", "brake_test", "excitation"):
+        if getattr(s, key) is not None:
+            problems.append(key)
     if problems:
         raise NotImplementedError(
             f"roa: {s.source or s.name or 'scenario'}: {'; '.join(problems)} not supported "
@@ -360,10 +271,6 @@ def _check_supported(s) -> None:
 
 
 # ------------------------------------------------------------------------- certificate
-
-
-def _finite(x):
-    return float(x) if math.isfinite(x) else None
 
 
 @dataclass
@@ -416,12 +323,12 @@ class Certificate:
             "taylor_order": self.taylor_order,
             "saturation": sat if self.rho > 0 else "",
             "sector_alpha": float(self.alpha),
-            "wheel_speed_bound_rad_s": _finite(self.wheel_speed_bound),
+            "wheel_speed_bound_rad_s": finite(self.wheel_speed_bound),
             "torque_envelope_Nm": float(self.torque_envelope),
             "theta_bound_deg": math.degrees(self.theta_bound),
             "taylor_remainder_slope": taylor_remainder_slope(self.theta_bound, self.taylor_order),
             "vertex_rho": [float(r) for r in self.vertex_rho],
-            "vdot_max_sampled": _finite(self.vdot_max_sampled),
+            "vdot_max_sampled": finite(self.vdot_max_sampled),
             "certified_extents": dict(zip(STATE_NAMES, self.extents().tolist())),
             "roa_taylor_unsaturated_deg": math.degrees(self.taylor_unsaturated_tilt),
             "rho_taylor_unsaturated": float(self.rho_taylor_unsaturated),
@@ -630,7 +537,7 @@ def certify(loop: ClosedLoop, taylor_order: int = 3, solver: Optional[str] = Non
         return fail("the closed loop's linearization is not stable: no Lyapunov function")
     found = [r for a in alphas for wb in w_bs
              if (r := _best_lmi(loop, S, a, wb, theta_b, taylor_order, solver_name)) is not None]
-    _report(progress, f"certify: {len(found)} of {len(alphas) * len(w_bs)} LMI ellipsoids feasible")
+    report(progress, f"certify: {len(found)} of {len(alphas) * len(w_bs)} LMI ellipsoids feasible")
     found.sort(key=lambda f: -f[0])
     if found and refine:  # a finer grid around the best (alpha, w_b)
         _, a0, wb0, _, _ = found[0]
@@ -656,7 +563,7 @@ def certify(loop: ClosedLoop, taylor_order: int = 3, solver: Optional[str] = Non
                 reasons.append(info)
                 break
         rho = min(1.0, min(rhos))
-        _report(progress, f"certify: alpha {a:.3g}, w_b {wb:.4g} rad/s: LMI tilt "
+        report(progress, f"certify: alpha {a:.3g}, w_b {wb:.4g} rad/s: LMI tilt "
                           f"{math.degrees(S[0] * math.sqrt(t)):.2f} deg, vertex levels "
                           f"{[round(r, 4) for r in rhos]}")
         if rho > 0:
@@ -696,258 +603,3 @@ def sample_vdot(cert: Certificate, samples: int = 20000, seed: int = 0) -> float
     return float(np.max(Vdot / V))
 
 
-# --------------------------------------------------------------------------- empirical
-
-
-@dataclass
-class Run:
-    tilt_deg: float
-    rate: float  # initial hinge rate [rad/s]
-    balanced: bool
-    fallen: bool
-    max_tilt_deg: float
-
-
-@dataclass
-class EmpiricalRoa:
-    scenario: str
-    recovered_deg: float  # the largest tilt that recovered (below the first failure)
-    failed_deg: float  # the smallest tilt that did not (inf if none did)
-    resolution_deg: float
-    runs: List[Run] = field(default_factory=list)
-    non_monotonic: List[float] = field(default_factory=list)  # recovered above a failure
-    processes: int = 1
-    wall_time_s: float = 0.0
-    fall_limit_deg: float = math.inf  # the controller's fall cut-off (controller.fall_limit_deg)
-
-    def summary(self) -> dict:
-        return {
-            "roa_empirical_deg": float(self.recovered_deg),
-            # Within a resolution step of the fall cut-off, the controller's latch, not the
-            # dynamics, bounds the region.
-            "empirical_limited_by_fall_limit": bool(
-                self.recovered_deg >= self.fall_limit_deg - 1.0 - self.resolution_deg),
-            "empirical_first_failure_deg": _finite(self.failed_deg),
-            "empirical_resolution_deg": self.resolution_deg,
-            "empirical_runs": len(self.runs),
-            "empirical_non_monotonic_deg": [float(t) for t in self.non_monotonic],
-            "empirical_processes": self.processes,
-            "empirical_wall_time_s": self.wall_time_s,
-        }
-
-
-def _sweep_scenario(s):
-    """The scenario the sweeps run: released at rest, without disturbances."""
-    s = copy.deepcopy(s)
-    s.disturbances = []
-    s.initial.angular_velocity = [0.0, 0.0, 0.0]
-    s.initial.wheel_speed = []
-    return s
-
-
-def _run_job(args) -> Run:
-    """One simulation from (scenario, tilt [deg], hinge rate [rad/s]); runs in a worker."""
-    from .simulate import simulate
-
-    s, tilt_deg, rate = args
-    s = copy.deepcopy(s)
-    s.initial.tilt_deg = float(tilt_deg)
-    s.initial.angular_velocity = [float(rate), 0.0, 0.0]
-    out = simulate(s).summary()
-    return Run(float(tilt_deg), float(rate), bool(out["balanced"]), bool(out["fallen"]),
-               float(out["max_tilt_deg"]))
-
-
-def empirical_roa(scenario, resolution_deg: float = 0.1, grid_deg: Optional[Sequence[float]] = None,
-                  processes: Optional[int] = None, progress: bool = False) -> EmpiricalRoa:
-    """The largest initial tilt (at rest) from which the scenario's diagram recovers.
-
-    A grid of tilts (default every 5 deg short of the floor), then parallel bisection of
-    [largest recovered below the first failure, first failure]: each round runs one tilt
-    per process, splitting the bracket into processes + 1 parts, until it is at most
-    ``resolution_deg`` wide.  Any scenario (pivot hinge or not) can be swept.
-    """
-    t0 = time.perf_counter()
-    s = _sweep_scenario(_as_scenario(scenario))
-    floor = 45.0
-    try:
-        floor = math.degrees(EdgeModel.from_robot(s.robot).lying_angle)
-    except NotImplementedError:
-        pass
-    grid = sorted(grid_deg) if grid_deg is not None else list(np.arange(5.0, floor - 1e-9, 5.0))
-    with JobRunner(processes, progress=progress) as pool:
-        runs = pool.map(_run_job, [(s, g, 0.0) for g in grid], f"{s.name}: grid of {len(grid)} tilts")
-        lo, hi = _bracket(runs)
-        _report(progress, f"{s.name}: grid bracket [{lo:.2f}, {hi:.2f}] deg")
-        k = 0
-        while math.isfinite(hi) and hi - lo > resolution_deg + 1e-9:
-            pts = np.linspace(lo, hi, pool.workers + 2)[1:-1]
-            runs += pool.map(_run_job, [(s, float(p), 0.0) for p in pts], f"{s.name}: round {k + 1}")
-            lo, hi = _bracket(runs)
-            k += 1
-            _report(progress, f"{s.name}: bisection round {k}: [{lo:.3f}, {hi:.3f}] deg")
-    odd = sorted(r.tilt_deg for r in runs if r.balanced and r.tilt_deg > hi)
-    return EmpiricalRoa(s.name, lo, hi, resolution_deg, runs, odd, pool.workers,
-                        time.perf_counter() - t0, fall_limit_deg=s.controller.fall_limit_deg)
-
-
-def _bracket(runs: List[Run]) -> Tuple[float, float]:
-    hi = min((r.tilt_deg for r in runs if not r.balanced), default=math.inf)
-    lo = max((r.tilt_deg for r in runs if r.balanced and r.tilt_deg < hi), default=0.0)
-    return lo, hi
-
-
-def _report(progress: bool, text: str) -> None:
-    if progress:
-        print(f"[roa] {text}", file=sys.stderr, flush=True)
-
-
-# ----------------------------------------------------------------------------- results
-
-
-@dataclass
-class RoaResult:
-    scenario: str
-    certificate: Optional[Certificate]  # None: not certifiable (``certificate_note`` says why)
-    empirical: Optional[EmpiricalRoa]
-    wall_time_s: float = 0.0
-    source: object = None  # the Scenario analysed
-    certificate_note: str = ""
-
-    def summary(self) -> dict:
-        """One JSON-ready object; keys ``roa_certified_deg``, ``roa_empirical_deg``,
-        ``rho``, ``solver``, ``taylor_order`` (design.md) and the details.  Without a
-        certificate ``roa_certified_deg`` is None and ``certificate_note`` says why."""
-        s = self.source
-        out = {"scenario": self.scenario,
-               "robot": getattr(s, "robot", None) if self.certificate is None
-               else self.certificate.loop.model.robot,
-               "controller": getattr(getattr(s, "controller", None), "type", "lqr")}
-        if self.certificate is not None:
-            out.update(self.certificate.summary())
-        else:
-            out.update({"roa_certified_deg": None, "certificate_note": self.certificate_note})
-        if self.empirical is not None:
-            out.update(self.empirical.summary())
-            out["certified_inside_empirical"] = (
-                None if self.certificate is None
-                else bool(out["roa_certified_deg"] <= self.empirical.recovered_deg))
-        else:
-            out["roa_empirical_deg"] = None
-            out["certified_inside_empirical"] = None
-        out["model"] = ("continuous loop, true state, sin -> Taylor polynomial with a "
-                        "Lagrange-remainder bound, saturation as a sector bound; the "
-                        "empirical sweep runs the scenario's sampled-data diagram")
-        out["wall_time_s"] = self.wall_time_s
-        return out
-
-
-def roa_analysis(scenario, *, taylor_order: int = 3, solver: Optional[str] = None,
-                 gain: str = "continuous", empirical: bool = True, resolution_deg: float = 0.1,
-                 processes: Optional[int] = None, progress: bool = False) -> RoaResult:
-    """Both regions of attraction of a scenario (``cubli-drake analyze FILE --closed-loop
-    --roa``).  ``scenario``: a path to a YAML file or a Scenario.
-
-    The empirical estimate runs for any balancing scenario; the Lyapunov certificate only
-    for ``SUPPORTED`` ones (elsewhere ``certificate`` is None and ``certificate_note``
-    says why).
-
-    taylor_order: of sin in the polynomial model (3; 5 takes minutes).  solver:
-    ``Clarabel`` | ``CSDP`` | ``SCS`` (default: the first available).  gain: see
-    ``closed_loop_from_scenario``.  empirical: False skips the simulation sweep.
-    processes: the sweep's pool size (default: all local cores).  progress: to stderr.
-    Raises ValueError for a jump scenario (it starts lying, not tilted from balance).
-    """
-    t0 = time.perf_counter()
-    s = _as_scenario(scenario)
-    if s.jump.enabled:
-        raise ValueError(f"roa: {s.name} is a jump scenario (it starts lying); the region of "
-                         "attraction is about a balance equilibrium")
-    cert, note = None, ""
-    try:
-        loop = closed_loop_from_scenario(s, gain=gain)
-        cert = certify(loop, taylor_order=taylor_order, solver=solver, progress=progress)
-    except NotImplementedError as e:
-        note = f"no Lyapunov certificate: {e}"
-        _report(progress, note)
-    else:
-        _report(progress, f"certified {math.degrees(cert.certified_tilt):.2f} deg "
-                          f"(rho {cert.rho:.4g}, {cert.solver}, {cert.wall_time_s:.1f} s)")
-    emp = empirical_roa(s, resolution_deg, processes=processes, progress=progress) if empirical else None
-    return RoaResult(s.name, cert, emp, time.perf_counter() - t0, source=s, certificate_note=note)
-
-
-# ------------------------------------------------------------------------------ figure
-
-
-def plot_roa_slice(result: RoaResult, path=DEFAULT_FIGURE,
-                   tilts_deg: Sequence[float] = tuple(np.linspace(-42.0, 42.0, 15)),
-                   rates: Sequence[float] = tuple(np.linspace(-8.0, 8.0, 9)),
-                   processes: Optional[int] = None, progress: bool = False,
-                   runs: Optional[Sequence[Run]] = None) -> dict:
-    """The (theta, theta') slice at zero wheel speed: the certified set, Drake's default
-    set for the unsaturated Taylor model, and the scenario diagram's recovered/fallen
-    initial conditions on a coarse grid (one simulation each, on the process pool; about
-    a minute on 2 cores for the default 15 x 9 grid).  ``runs``: reuse the runs of an
-    earlier call instead.  Writes ``path`` (PNG, default docs/figures/roa_cube1d.png);
-    returns the path and the runs."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if runs is None:
-        s = _sweep_scenario(_as_scenario(result.source))
-        with JobRunner(processes, progress=progress) as pool:
-            runs = pool.map(_run_job, [(s, float(t), float(r)) for r in rates for t in tilts_deg],
-                            "figure grid")
-    runs = [r if isinstance(r, Run) else Run(**r) for r in runs]
-    cert = result.certificate
-    floor = math.degrees(cert.loop.model.lying_angle)
-    fig, ax = plt.subplots(figsize=(8.0, 6.8))
-    ok = [r for r in runs if r.balanced]
-    bad = [r for r in runs if not r.balanced]
-    ax.plot([r.tilt_deg for r in ok], [r.rate for r in ok], "o", color="tab:green", ms=5,
-            label="simulated (full diagram): recovers")
-    ax.plot([r.tilt_deg for r in bad], [r.rate for r in bad], "x", color="tab:red", ms=6,
-            label="simulated (full diagram): falls")
-    _ellipse(ax, cert.P, cert.rho, "tab:blue", "-", 2.0,
-             f"certified set V <= rho, saturation and Taylor remainder bounded: "
-             f"tilt {math.degrees(cert.certified_tilt):.1f} deg")
-    if cert.P_taylor_unsaturated is not None:
-        _ellipse(ax, cert.P_taylor_unsaturated, cert.rho_taylor_unsaturated, "0.45", "--", 1.0,
-                 f"Drake's default V, Taylor model without saturation (not valid): "
-                 f"tilt {math.degrees(cert.taylor_unsaturated_tilt):.1f} deg")
-    if result.empirical is not None:
-        e = result.empirical.recovered_deg
-        ax.plot([-e, e], [0.0, 0.0], "|", color="k", ms=14, mew=2,
-                label=f"empirical limit at rest (bisection to "
-                      f"{result.empirical.resolution_deg:g} deg): {e:.1f} deg")
-    for x in (-floor, floor):
-        ax.axvspan(x, math.copysign(floor + 20, x), color="0.85", zorder=0)
-    r_max = max(abs(r) for r in rates) + 1.0
-    ax.set_xlim(-floor - 5, floor + 5)
-    ax.set_ylim(-r_max, r_max)
-    ax.set_xlabel("initial tilt theta [deg]   (grey: the floor)")
-    ax.set_ylabel("initial rate theta' [rad/s]")
-    ax.set_title(f"{result.scenario}: region of attraction, slice at wheel speed 0 "
-                 f"({cert.solver}, Taylor order {cert.taylor_order})", fontsize=10)
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1,
-              frameon=False)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return {"path": str(path), "runs": [r.__dict__ for r in runs]}
-
-
-def _ellipse(ax, P, rho, color, ls, lw, label):
-    """The slice {x' P x <= rho, w = 0} in (theta [deg], theta' [rad/s])."""
-    if rho <= 0:
-        return
-    ev, U = np.linalg.eigh(P[:2, :2] / rho)
-    a = np.linspace(0, 2 * np.pi, 300)
-    pts = U @ (np.vstack([np.cos(a), np.sin(a)]) / np.sqrt(ev)[:, None])
-    ax.plot(np.degrees(pts[0]), pts[1], color=color, ls=ls, lw=lw, label=label)

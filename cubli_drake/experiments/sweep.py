@@ -1,14 +1,16 @@
 """Sweeps: the jump-up threshold against wheel speed (paper 000 eqs. 22-23).
 
 ``jump_threshold(robot, brake)``: the cube lies on its face on the hinge with the wheel
-spinning at w; the brake is applied at once (no servo delay, motor off, no controller);
-the highest tilt it reaches is recorded.  The threshold is the lowest speed that brings
-the centre of mass over the axle (tilt 0), found by bisection.  Eq. (23), computed from
-the plant's own inertias, is the closed form for the ideal (impulsive) brake:
+spinning at w; the brake is commanded at once (no servo delay, no hold limit, motors off,
+no controller); the highest tilt it reaches is recorded.  The threshold is the lowest
+speed that brings the centre of mass over the axle (tilt 0), found by bisection.  Each
+brake test is a Scenario (``jump_scenario``) built and run by the one builder and run
+function.  Eq. (23), from the plant's own inertias (``EdgeModel.jump_speed``), is the
+closed form for the ideal (impulsive) brake:
 
-  w_w = sqrt((2 - sqrt 2) I_C^O g (m l) ) / I_W,   I_C^O about the axle, wheel rigid.
+  w_w = sqrt((2 - sqrt 2) I_C^O g (m l)) / I_W,   I_C^O about the axle, wheel rigid.
 
-Runs go to all local cores, or to a Dask cluster (``cubli_drake.parallel``).
+Runs go to all local cores, or to a Dask cluster (``cubli_drake.scenario.parallel``).
 """
 
 import math
@@ -17,8 +19,17 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
+from ..control.config import NoController
+from ..laws.brake import BRAKE_KINDS, BrakeConfig
+from ..model.plant import PlantConfig, build_cube_diagram
+from ..model.reduced import EdgeModel
+from ..model.robot import RobotSpec, load_robot
+from ..scenario.builder import build
+from ..scenario.run import run_diagram
+from ..scenario.schema import BrakeTest, InitialState, Scenario
+from .common import scenario_robot
+
 RPM = 60.0 / (2 * math.pi)
-GRAVITY = 9.81
 
 
 @dataclass
@@ -52,63 +63,50 @@ class ThresholdResult:
         }
 
 
-def eq23_threshold(robot) -> float:
-    """Paper 000 eq. (23) with I_C^O, m l and I_W taken from the MultibodyPlant."""
-    from .plant import edge_axle_frame, mass_properties
-
-    mp = mass_properties(robot)
-    axis = edge_axle_frame(robot).rotation().matrix()[:, 0]  # the axle, in the body frame
-    I_CO = float(axis @ mp.I_O @ axis)
-    com = mp.p_BoBcm - (mp.p_BoBcm @ axis) * axis  # from the axle
-    ml = mp.mass * float(np.linalg.norm(com))
-    k = [i for i, a in enumerate(mp.wheel_axes_B) if abs(a @ axis) > 0.99][0]
-    I_W = float(mp.wheel_axial[k])
-    return math.sqrt((2 - math.sqrt(2)) * I_CO * GRAVITY * ml) / I_W
+def _spec(robot: "str | RobotSpec") -> RobotSpec:
+    return robot if isinstance(robot, RobotSpec) else load_robot(robot)
 
 
-def jump_once(robot: str, brake: str, speed: float, duration: float = 1.5) -> JumpRun:
-    """One brake test from lying at ``speed`` [rad/s] (sign chosen to lift it)."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from .events import BrakeActuator, BrakeConfig, add_brake
-    from .plant import PlantConfig, add_cube_plant, set_equilibrium
-    from .robots import load_robot
-
-    spec = load_robot(robot)
+def jump_scenario(robot: "str | RobotSpec", brake: str, speed: float, duration: float = 1.5,
+                  plant: Optional[PlantConfig] = None) -> Scenario:
+    """One brake test as a Scenario: lying on the hinge, the braked wheel (the spec's first
+    brake) at ``speed`` [rad/s] with the sign that lifts the cube, that brake commanded at
+    t = 0 with no servo delay and no hold limit, motors off.  ``plant``: a hinge
+    PlantConfig (default ``PlantConfig.of("hinge")``)."""
+    spec = _spec(robot)
     if not spec.brakes:
         raise ValueError(f"robot {spec.name!r} has no brake in its spec")
-    bs = spec.brakes[0]
-    b = DiagramBuilder()
-    cube = add_cube_plant(b, spec, PlantConfig(pivot="hinge"))
-    plant = cube.plant
-    zero = b.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuators())))
-    b.Connect(zero.get_output_port(), plant.get_actuation_input_port())
-    on = b.AddSystem(ConstantVectorSource([1.0]))
-    cfg = BrakeConfig(kind=brake)
-    period = plant.time_step()
-    actuator = b.AddSystem(BrakeActuator(cube, bs.wheel_joint, cfg, period, servo_delay=0.0,
-                                         friction_torque=bs.friction_torque, hold_time=0.0))
-    b.Connect(on.get_output_port(), actuator.GetInputPort("command"))
-    b.Connect(add_brake(b, cube, actuator), plant.get_applied_generalized_force_input_port())
-    diagram = b.Build()
-    sim = Simulator(diagram)
-    ctx = sim.get_mutable_context()
-    pc = plant.GetMyMutableContextFromRoot(ctx)
-    set_equilibrium(cube, pc, "lying")  # the lower limit, -45 deg
-    joint = plant.GetJointByName(bs.wheel_joint, cube.model)
-    lying = cube.pivot_joint.get_angle(pc)
-    joint.set_angular_rate(pc, -math.copysign(abs(speed), lying))
-    if brake == "ideal":
-        from .events import IDEAL_DAMPING
+    if brake not in BRAKE_KINDS:
+        raise ValueError(f"brake: {brake!r} is not 'ideal' or 'modelled'")
+    plant = plant or PlantConfig.of("hinge")
+    if plant.pivot != "hinge":
+        raise ValueError(f"plant.pivot: a brake test lies on the hinge, got {plant.pivot!r}")
+    _, cube = build_cube_diagram(spec, plant)
+    lying = cube.lying_angles[0]  # the "lying" equilibrium's hinge angle (model.plant)
+    wheels = [0.0] * spec.num_wheels
+    wheels[spec.wheel_joints.index(spec.brakes[0].wheel_joint)] = -math.copysign(abs(speed), lying)
+    return Scenario(
+        name=f"jump_{spec.name}_{brake}_{abs(speed):.6g}",
+        robot=scenario_robot(robot),
+        plant=plant,
+        duration=duration,
+        controller=NoController(),
+        brake=BrakeConfig(kind=brake, servo_delay=0.0, hold_time=0.0),
+        brake_test=BrakeTest(start=0.0, brakes=[0]),
+        initial=InitialState(equilibrium="lying", wheel_speed=wheels),
+        log_period=0.005,
+    )
 
-        joint.SetDamping(pc, joint.GetDamping(pc) + IDEAL_DAMPING)
-    best = lying
-    for t in np.arange(0.005, duration, 0.005):
-        sim.AdvanceTo(t)
-        theta = cube.pivot_joint.get_angle(pc)
-        best = max(best, theta) if lying < 0 else min(best, theta)
+
+def jump_once(robot: "str | RobotSpec", brake: str, speed: float, duration: float = 1.5,
+              plant: Optional[PlantConfig] = None) -> JumpRun:
+    """One brake test from lying at ``speed`` [rad/s] (sign chosen to lift it); the highest
+    tilt from the plant state logged every 5 ms."""
+    sd = build(jump_scenario(robot, brake, speed, duration, plant), logs=("plant_state",))
+    r = run_diagram(sd)
+    theta = r.states[sd.cube.pivot_joint.position_start()]
+    lying = theta[0]
+    best = float(np.max(theta)) if lying < 0 else float(np.min(theta))
     max_tilt = best if lying < 0 else -best
     return JumpRun(speed=abs(speed), max_tilt=max_tilt, reached_upright=max_tilt >= 0.0)
 
@@ -117,8 +115,9 @@ def _job(args):
     return jump_once(*args)
 
 
-def jump_threshold(robot: str = "cube1d", brake: str = "ideal", speeds: Optional[Sequence[float]] = None,
-                   processes: Optional[int] = None, bisections: int = 8, progress: bool = False,
+def jump_threshold(robot: "str | RobotSpec" = "cube1d", brake: str = "ideal",
+                   speeds: Optional[Sequence[float]] = None, processes: Optional[int] = None,
+                   bisections: int = 8, progress: bool = False,
                    scheduler: Optional[str] = None) -> ThresholdResult:
     """Max tilt against wheel speed on a grid, then bisection for the threshold.
 
@@ -128,19 +127,21 @@ def jump_threshold(robot: str = "cube1d", brake: str = "ideal", speeds: Optional
     narrows the bracket to 1 / 2^bisections of the grid step, splitting it among all
     workers at once (k-section), so more workers take fewer rounds.
     """
-    from .parallel import JobRunner
+    from ..scenario.parallel import JobRunner
 
-    if brake not in ("ideal", "modelled"):
+    if brake not in BRAKE_KINDS:
         raise ValueError(f"brake: {brake!r} is not 'ideal' or 'modelled'")
     if bisections < 0:
         raise ValueError(f"bisections must be >= 0, got {bisections!r}")
-    w23 = eq23_threshold(robot)
+    spec = _spec(robot)
+    ref = scenario_robot(robot)  # what the jobs carry (picklable, and checked once here)
+    w23 = EdgeModel.from_robot(spec).jump_speed()  # paper 000 eq. (23) from the plant
     grid = list(speeds) if speeds is not None else list(np.linspace(0.6, 1.4, 9) * w23)
     if not grid or min(grid) <= 0:
         raise ValueError(f"speeds must be positive rad/s values, got {grid!r}")
-    result = ThresholdResult(robot=robot, brake=brake, closed_form=w23)
+    result = ThresholdResult(robot=spec.name, brake=brake, closed_form=w23)
     with JobRunner(processes, scheduler, progress) as runner:
-        result.runs.extend(runner.map(_job, [(robot, brake, w) for w in grid],
+        result.runs.extend(runner.map(_job, [(ref, brake, w) for w in grid],
                                       label=f"jump-threshold grid ({runner.workers} workers)"))
         bracket = _bracket(result.runs)
         if bracket is None:
@@ -155,7 +156,7 @@ def jump_threshold(robot: str = "cube1d", brake: str = "ideal", speeds: Optional
             if hi - lo <= target * (1 + 1e-9):
                 break
             pts = list(np.linspace(lo, hi, runner.workers + 2)[1:-1])
-            result.runs.extend(runner.map(_job, [(robot, brake, w) for w in pts],
+            result.runs.extend(runner.map(_job, [(ref, brake, w) for w in pts],
                                           label=f"refinement {k}: {lo * RPM:.1f}-{hi * RPM:.1f} rpm"))
             new = _bracket(result.runs)
             if new == (lo, hi):
