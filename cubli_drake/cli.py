@@ -225,7 +225,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_sysid(args) -> int:
-    """Paper 001 section IV on the scenario's edge-balancing loop (cubli_drake.sysid)."""
+    """Paper 001 section IV on the scenario's edge-balancing loop (cubli_drake.analysis.sysid)."""
     from .analysis.sysid import run_sysid
 
     kwargs = dict(realizations=2, periods=3) if args.quick else {}
@@ -250,9 +250,8 @@ def cmd_sysid(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .experiments.sweep import jump_threshold
-    from .model.robot import load_robot
 
-    result = jump_threshold(load_robot(args.robot), args.brake, processes=args.processes,
+    result = jump_threshold(args.robot, args.brake, processes=args.processes,
                             progress=not args.json or args.progress, scheduler=args.scheduler)
     out = result.summary()
     if args.json:

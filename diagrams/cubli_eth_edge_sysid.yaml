@@ -1,12 +1,12 @@
 # Paper 001 section IV (Figs. 6-8): cubli_eth balancing on its edge (hinge) under the
 # nominal edge LQR, the closed loop of the frequency-domain system identification
-# (cubli_drake.sysid).  The six-accelerometer estimator (paper 001 section V) and the
+# (cubli_drake.analysis.sysid).  The six-accelerometer estimator (paper 001 section V) and the
 # MPU-6050 and motor-driver speed noise models are in the loop; the cube is held upright
 # for the 1 s gyro-bias window, then released to the controller.
 #
 # `cubli-drake sysid diagrams/cubli_eth_edge_sysid.yaml --json` runs
-# cubli_drake.sysid.run_sysid on this closed loop.  The excitation is not part of the
-# scenario schema; it is run_sysid's arguments, defaulting to the paper's: R = 4
+# cubli_drake.analysis.sysid.run_sysid on this closed loop.  It fills the scenario's
+# `excitation` field (left empty here) from its arguments, defaulting to the paper's: R = 4
 # realizations x P = 7 periods of a 10 s flat random-phase multisine, 0.1 to 5 Hz on the
 # 0.1 Hz grid, 0.1 A per line, plus a 2 A DC line (friction; see the sysid module), added
 # to the controller's current command at the motor input (Fig. 7).  run_sysid simulates

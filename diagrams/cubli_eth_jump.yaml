@@ -2,7 +2,8 @@
 # on its face, wheel 1 spins up to 2400 rpm (the plant's threshold on the hinge is
 # 2083 rpm, eq. (23) from the plant 2073 rpm), its brake fires, the cube pivots on its
 # bottom edge and the edge LQR catches it there.  The six-accelerometer estimator is in
-# the loop.  Edge to corner (Fig. 2b): not attempted yet (see issue #5's note).
+# the loop.  Edge to corner (Fig. 2b) is studied
+# in cubli_drake.experiments.edge_to_corner.
 description: "cubli_eth face to edge on the ground (free pivot), brake wheel 1, LQR catches"
 robot: cubli_eth
 plant:

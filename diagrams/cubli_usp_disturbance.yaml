@@ -1,5 +1,6 @@
 # Paper 003 Exp. 3: 0.2 N m for 0.2 s on the x and y motors while balancing on the
-# corner with the feedback linearization.  Switch controller.type to euler_pd for the
+# corner with the feedback linearization.  Set `controller: !EulerPd {}` (or
+# `--set 'controller=!EulerPd {}'`) for the
 # linear baseline of Fig. 27.
 description: "cubli_usp on its corner, 0.2 N m for 0.2 s on the x and y motors (Exp. 3)"
 robot: cubli_usp

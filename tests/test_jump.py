@@ -69,8 +69,8 @@ def test_ideal_brake_threshold_converges_to_eq23_without_losses(h):
     spec = load_robot("cube1d")
     plant = PlantConfig.of("hinge", time_step=h, joint_damping=False)
     w23 = EdgeModel.from_robot(spec, joint_damping=False).jump_speed()
-    assert not jump_once(spec, "ideal", w23, plant=plant).reached_upright
-    assert jump_once(spec, "ideal", w23 * (1 + 4.0 * h), plant=plant).reached_upright
+    assert not jump_once("cube1d", "ideal", w23, plant=plant).reached_upright
+    assert jump_once("cube1d", "ideal", w23 * (1 + 4.0 * h), plant=plant).reached_upright
 
 
 def test_ideal_brake_threshold_agrees_with_eq23():

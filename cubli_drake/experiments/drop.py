@@ -18,11 +18,9 @@ import numpy as np
 from ..control.config import NoController
 from ..model import physics
 from ..model.plant import PlantConfig
-from ..model.robot import RobotSpec
 from ..scenario.builder import build
 from ..scenario.run import run_diagram
 from ..scenario.schema import InitialState, Scenario
-from .common import scenario_robot
 
 
 @dataclass
@@ -80,7 +78,7 @@ def random_orientation(seed: int) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def drop_scenario(robot: "str | RobotSpec", height: float = 0.30,
+def drop_scenario(robot: str, height: float = 0.30,
                   quaternion_wxyz: Optional[np.ndarray] = None, seed: int = 0,
                   duration: float = 3.0, config: Optional[PlantConfig] = None) -> Scenario:
     """The drop as a Scenario: released at rest from ``quaternion_wxyz`` (default: a random
@@ -93,10 +91,10 @@ def drop_scenario(robot: "str | RobotSpec", height: float = 0.30,
     if not (duration > 0.0 and np.isfinite(duration)):
         raise ValueError(f"duration: {duration!r} must be positive")
     q = np.asarray(quaternion_wxyz if quaternion_wxyz is not None else random_orientation(seed), float)
-    name = robot.name if isinstance(robot, RobotSpec) else str(robot)
+    name = str(robot)
     return Scenario(
         name=f"drop_{name}_{seed}",
-        robot=scenario_robot(robot),
+        robot=robot,
         plant=config,
         random_seed=seed,
         duration=duration,
@@ -108,7 +106,7 @@ def drop_scenario(robot: "str | RobotSpec", height: float = 0.30,
 
 
 def simulate_drop(
-    robot: "str | RobotSpec",
+    robot: str,
     height: float = 0.30,
     quaternion_wxyz: Optional[np.ndarray] = None,
     seed: int = 0,

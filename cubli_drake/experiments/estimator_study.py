@@ -20,13 +20,12 @@ import numpy as np
 
 from ..control import config as kinds
 from ..model.plant import PlantConfig
-from ..model.robot import RobotSpec, load_robot
+from ..model.robot import load_robot
 from ..model.rotations import tilt_error
 from ..scenario.builder import build
 from ..scenario.run import run_diagram
 from ..scenario.schema import InitialState, Scenario, Sensors
 from ..station.station import HingeRocking
-from .common import scenario_robot
 
 ESTIMATORS = ("ahrs", "complementary", "multi_accelerometer")
 MOTIONS = ("rest", "rocking")
@@ -74,21 +73,21 @@ def _estimator(e) -> object:
     return e
 
 
-def study_scenario(robot: "str | RobotSpec", motion: str, estimator, duration: float = 10.0,
+def study_scenario(robot: str, motion: str, estimator, duration: float = 10.0,
                    seed: int = 0, amplitude_deg: float = 20.0, frequency_hz: float = 2.0,
                    bias_window: float = 1.0) -> Scenario:
     """One estimator's run as a Scenario: hanging on the ball pivot (``rest``) or rocked on
     the hinge from ``bias_window`` on (``rocking``), no controller, logged at the IMU rate."""
     if motion not in MOTIONS:
         raise ValueError(f"motion: {motion!r} is not 'rest' or 'rocking'")
-    spec = robot if isinstance(robot, RobotSpec) else load_robot(robot)
+    spec = load_robot(robot)
     if not spec.imus:
         raise ValueError(f"robot {spec.name!r} has no IMU in its spec (imus)")
     e = _estimator(estimator)
     rest = motion == "rest"
     return Scenario(
         name=f"estimators_{spec.name}_{motion}_{e.kind}",
-        robot=scenario_robot(robot),
+        robot=robot,
         plant=PlantConfig.of("ball" if rest else "hinge"),
         random_seed=seed,
         duration=duration,
@@ -103,7 +102,7 @@ def study_scenario(robot: "str | RobotSpec", motion: str, estimator, duration: f
 
 
 def run_estimator_study(
-    robot: "str | RobotSpec" = "cubli_eth",
+    robot: str = "cubli_eth",
     motion: str = "rest",
     duration: float = 10.0,
     seed: int = 0,

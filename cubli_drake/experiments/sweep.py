@@ -23,11 +23,10 @@ from ..control.config import NoController
 from ..laws.brake import BRAKE_KINDS, BrakeConfig
 from ..model.plant import PlantConfig, build_cube_diagram
 from ..model.reduced import EdgeModel
-from ..model.robot import RobotSpec, load_robot
+from ..model.robot import load_robot
 from ..scenario.builder import build
 from ..scenario.run import run_diagram
 from ..scenario.schema import BrakeTest, InitialState, Scenario
-from .common import scenario_robot
 
 RPM = 60.0 / (2 * math.pi)
 
@@ -63,17 +62,13 @@ class ThresholdResult:
         }
 
 
-def _spec(robot: "str | RobotSpec") -> RobotSpec:
-    return robot if isinstance(robot, RobotSpec) else load_robot(robot)
-
-
-def jump_scenario(robot: "str | RobotSpec", brake: str, speed: float, duration: float = 1.5,
+def jump_scenario(robot: str, brake: str, speed: float, duration: float = 1.5,
                   plant: Optional[PlantConfig] = None) -> Scenario:
     """One brake test as a Scenario: lying on the hinge, the braked wheel (the spec's first
     brake) at ``speed`` [rad/s] with the sign that lifts the cube, that brake commanded at
     t = 0 with no servo delay and no hold limit, motors off.  ``plant``: a hinge
     PlantConfig (default ``PlantConfig.of("hinge")``)."""
-    spec = _spec(robot)
+    spec = load_robot(robot)
     if not spec.brakes:
         raise ValueError(f"robot {spec.name!r} has no brake in its spec")
     if brake not in BRAKE_KINDS:
@@ -87,7 +82,7 @@ def jump_scenario(robot: "str | RobotSpec", brake: str, speed: float, duration: 
     wheels[spec.wheel_joints.index(spec.brakes[0].wheel_joint)] = -math.copysign(abs(speed), lying)
     return Scenario(
         name=f"jump_{spec.name}_{brake}_{abs(speed):.6g}",
-        robot=scenario_robot(robot),
+        robot=robot,
         plant=plant,
         duration=duration,
         controller=NoController(),
@@ -98,7 +93,7 @@ def jump_scenario(robot: "str | RobotSpec", brake: str, speed: float, duration: 
     )
 
 
-def jump_once(robot: "str | RobotSpec", brake: str, speed: float, duration: float = 1.5,
+def jump_once(robot: str, brake: str, speed: float, duration: float = 1.5,
               plant: Optional[PlantConfig] = None) -> JumpRun:
     """One brake test from lying at ``speed`` [rad/s] (sign chosen to lift it); the highest
     tilt from the plant state logged every 5 ms."""
@@ -115,7 +110,7 @@ def _job(args):
     return jump_once(*args)
 
 
-def jump_threshold(robot: "str | RobotSpec" = "cube1d", brake: str = "ideal",
+def jump_threshold(robot: str = "cube1d", brake: str = "ideal",
                    speeds: Optional[Sequence[float]] = None, processes: Optional[int] = None,
                    bisections: int = 8, progress: bool = False,
                    scheduler: Optional[str] = None) -> ThresholdResult:
@@ -133,8 +128,8 @@ def jump_threshold(robot: "str | RobotSpec" = "cube1d", brake: str = "ideal",
         raise ValueError(f"brake: {brake!r} is not 'ideal' or 'modelled'")
     if bisections < 0:
         raise ValueError(f"bisections must be >= 0, got {bisections!r}")
-    spec = _spec(robot)
-    ref = scenario_robot(robot)  # what the jobs carry (picklable, and checked once here)
+    spec = load_robot(robot)
+    ref = robot  # what the jobs carry (picklable, and checked once here)
     w23 = EdgeModel.from_robot(spec).jump_speed()  # paper 000 eq. (23) from the plant
     grid = list(speeds) if speeds is not None else list(np.linspace(0.6, 1.4, 9) * w23)
     if not grid or min(grid) <= 0:
