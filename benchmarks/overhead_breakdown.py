@@ -10,6 +10,13 @@ depend on cProfile's overhead:
 - ``framework``: the bare plant (cubli_usp on the ball pivot) with 50 extra unconnected
   leaf systems (C++ ``ConstantVectorSource``, and empty Python ``LeafSystem``s): what
   each system in a diagram costs the simulator on every step, even when it does nothing.
+- ``board``: the same bare plant with one Board (``cubli_drake.systems.board``) running a
+  trivial benchmark-only law at 5 ms (it holds its input: update x' = u, output y = x):
+  fed by a constant source with its output unconnected, and with its output driving the
+  plant's actuation (read at every plant step), in both forms (``Board`` and
+  ``LawSystem``): what the adapter itself costs per plant step, apart from any law's work;
+  against the same hold as a minimal hand-written Python LeafSystem (a periodic discrete
+  update and a state output) and as Drake's C++ ``ZeroOrderHold``.
 - ``applied_force``: a time-dependent generalized force on the plant, evaluated on every
   plant step: the station's own disturbance window (a C++ ``TrajectorySource``, the
   station built with one window against none, no motor, sensors or brakes) against a
@@ -83,6 +90,7 @@ def _compare(builds: Dict[str, Callable], duration: float, repeats: int,
     """``_time_sim`` of every variant, interleaved repeat by repeat (host noise hits all
     variants alike); per variant the spread of us/step and the last run."""
     runs: Dict[str, list] = {k: [] for k in builds}
+    _time_sim(next(iter(builds.values())), min(duration, 0.5), setup)  # warm-up, not timed
     for _ in range(repeats):
         for k, b in builds.items():
             runs[k].append(_time_sim(b, duration, setup))
@@ -142,6 +150,87 @@ def exp_framework(duration: float, repeats: int) -> Dict[str, object]:
         "us_per_system_per_step_cpp": (cpp["median"] - base["median"]) / 50,
         "us_per_system_per_step_python": (py["median"] - base["median"]) / 50,
     }
+
+
+def _hold_law(n: int, period: float = 0.005):
+    """A benchmark-only law that does (almost) nothing: x' = u, y = x."""
+    from cubli_drake.laws.base import Law, ports
+
+    class Hold(Law):
+        def __init__(self):
+            self.name, self.period = "hold", period
+            self.inputs, self.outputs = ports(("u", n)), ports(("y", n))
+
+        def initial_state(self):
+            return np.zeros(n)
+
+        def update(self, x, u, t):
+            return u["u"]
+
+        def output(self, x, u, t):
+            return (x,)
+
+    return Hold()
+
+
+def _python_hold(n: int, period: float = 0.005):
+    """A minimal Python LeafSystem doing what the hold law does: a periodic discrete update
+    x' = u and a state output (no board, no law)."""
+    from pydrake.systems.framework import LeafSystem
+
+    class PythonHold(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._u = self.DeclareVectorInputPort("u", n)
+            group = self.DeclareDiscreteState(n)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            self.DeclareStateOutputPort("y", group)
+
+        def _update(self, context, discrete_state):
+            discrete_state.set_value(0, self._u.Eval(context))
+
+    return PythonHold()
+
+
+def exp_board(duration: float, repeats: int) -> Dict[str, object]:
+    from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+
+    from cubli_drake.systems.board import Board, LawSystem
+
+    def build(kind: str):
+        def f():
+            b, cube = _plant("cubli_usp", "ball")
+            nu = cube.plant.num_actuators()
+            if kind == "bare":
+                _zero_actuation(b, cube)
+                return b.Build(), cube, None
+            src = b.AddSystem(ConstantVectorSource(np.zeros(nu)))
+            if kind in ("cpp_zoh_connected", "python_leaf_connected"):
+                hold = b.AddSystem(ZeroOrderHold(0.005, nu) if kind.startswith("cpp")
+                                   else _python_hold(nu))
+                b.Connect(src.get_output_port(), hold.get_input_port())
+                b.Connect(hold.get_output_port(), cube.plant.get_actuation_input_port())
+                return b.Build(), cube, None
+            law = _hold_law(nu)
+            if kind.startswith("laws"):
+                system = b.AddSystem(LawSystem(law))
+                u_in, y_out = system.GetInputPort("u"), system.GetOutputPort("y")
+            else:
+                system = b.AddSystem(Board("board_200hz", [(law, {"u": "zero"})]))
+                u_in, y_out = system.GetInputPort("zero"), system.GetOutputPort("hold.y")
+            b.Connect(src.get_output_port(), u_in)
+            if kind.endswith("connected"):
+                b.Connect(y_out, cube.plant.get_actuation_input_port())
+            else:
+                _zero_actuation(b, cube)
+            return b.Build(), cube, None
+        return f
+
+    kinds = ("bare", "board_idle", "board_connected", "laws_idle", "laws_connected",
+             "python_leaf_connected", "cpp_zoh_connected")
+    r = {k: _strip(v) for k, v in _compare({k: build(k) for k in kinds}, duration, repeats).items()}
+    base = r["bare"]["median"]
+    return {"us_per_step": r, "cost_us_per_step": {k: r[k]["median"] - base for k in kinds[1:]}}
 
 
 def _python_pulse(cube, windows):
@@ -398,6 +487,7 @@ def run(quick: bool = False, repeats: Optional[int] = None) -> Dict[str, object]
     out: Dict[str, object] = {"machine": C.machine_info(), "quick": quick, "repeats": repeats,
                               "duration_s": duration}
     for name, fn in (("framework", lambda: exp_framework(duration, repeats)),
+                     ("board", lambda: exp_board(duration, repeats)),
                      ("applied_force", lambda: exp_applied_force(duration, repeats)),
                      ("motor", lambda: exp_motor(duration, repeats)),
                      ("controller", lambda: exp_controller(3.0 if quick else 6.0, repeats)),
@@ -425,22 +515,35 @@ def print_table(r: dict, file=None) -> None:
                   f"{f['us_per_system_per_step_cpp']:.2f} us per system per step"],
                  ["+ 50 idle Python systems", C.fmt(f["plus_50_python_systems_us_per_step"]["median"]),
                   f"{f['us_per_system_per_step_python']:.2f} us per system per step"]]
+    bd = r.get("board", {})
+    if "error" not in bd:
+        labels = {"board_idle": "+ a Board of one trivial law, output unconnected",
+                  "board_connected": "+ the same Board driving the actuation",
+                  "laws_idle": "+ a LawSystem of the trivial law, unconnected",
+                  "laws_connected": "+ the same LawSystem driving the actuation",
+                  "python_leaf_connected": "+ a minimal Python LeafSystem hold (no board) driving it",
+                  "cpp_zoh_connected": "+ a C++ ZeroOrderHold driving it"}
+        for k, label in labels.items():
+            rows.append([label, C.fmt(bd["us_per_step"][k]["median"]),
+                         f"{bd['cost_us_per_step'][k]:+.1f} us/step over the bare plant"])
+    else:
+        rows.append(["board", "ERROR", bd["error"]])
     a = r.get("applied_force", {})
     if "error" not in a:
         u = a["us_per_step"]
         rows += [["applied force: none (bare plant)", C.fmt(u["none"]["median"]), ""],
                  ["  Python LeafSystem pulse, no window", C.fmt(u["python_empty"]["median"]), ""],
                  ["  Python LeafSystem pulse, one window", C.fmt(u["python_pulse"]["median"]),
-                  f"+{a['python_cost_us_per_step']:.1f} us/step over the bare plant"],
+                  f"{a['python_cost_us_per_step']:+.1f} us/step over the bare plant"],
                  ["  station, no window", C.fmt(u["station_none"]["median"]), ""],
                  ["  station, one window (C++ TrajectorySource)", C.fmt(u["station_pulse"]["median"]),
-                  f"+{a['station_cost_us_per_step']:.1f} us/step over the station"]]
+                  f"{a['station_cost_us_per_step']:+.1f} us/step over the station"]]
     for key, v in (r.get("motor") or {}).items():
         if key == "error":
             rows.append(["motor", "ERROR", v])
             continue
         rows.append([f"motor model {key}", C.fmt(v["motor_us_per_step"]["median"]),
-                     f"bare {v['bare_us_per_step']['median']:.1f}; +{v['motor_cost_us_per_step']:.1f} us/step "
+                     f"bare {v['bare_us_per_step']['median']:.1f}; {v['motor_cost_us_per_step']:+.1f} us/step "
                      f"({', '.join(v['motor'])})"])
     c = r.get("controller", {})
     if "error" not in c:

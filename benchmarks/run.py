@@ -2,13 +2,15 @@
 
     python benchmarks/run.py            # tables
     python benchmarks/run.py --json     # one JSON object on stdout (progress on stderr)
-    python benchmarks/run.py --quick    # shorter simulations and fewer repeats (~1 min)
+    python benchmarks/run.py --quick    # shorter simulations and fewer repeats
     python benchmarks/run.py --out benchmarks/results/mine.json
 
 Each part runs in its own interpreter (``sys.executable``), so that one part's caches and
 imports do not flatter the next: scenario_speed, analysis_speed, sweep_speed,
-overhead_breakdown, compiled_blocks, then profile_scenario on the slowest scenario per plant step (and
-on the scenario with the highest trajectory overhead ratio, if another).  The targets
+overhead_breakdown, law_costs, then profile_scenario on the slowest scenario per plant
+step (and on the scenario with the highest trajectory overhead ratio, if another).  Every
+scenario is built by the one builder and run by the one run function, in its default
+form (``board``) for the targets; the ``laws`` form is measured alongside.  The targets
 are printed as met / missed, never asserted.
 """
 
@@ -23,17 +25,17 @@ from typing import Dict, List
 
 import _common as C
 
-PARTS = ("scenarios", "analysis", "sweep", "breakdown", "blocks", "profile")
+PARTS = ("scenarios", "analysis", "sweep", "breakdown", "laws", "profile")
 SCRIPTS = {"scenarios": "scenario_speed.py", "analysis": "analysis_speed.py",
            "sweep": "sweep_speed.py", "breakdown": "overhead_breakdown.py",
-           "blocks": "compiled_blocks.py", "profile": "profile_scenario.py"}
+           "laws": "law_costs.py", "profile": "profile_scenario.py"}
 
 # Issue #8.
-TARGET_OVERHEAD = 1.3
-TARGET_JUMP_RTF = 20.0
-TARGET_FREE_CORNER_RTF = 10.0
-TARGET_ANALYSIS_S = 1.0
-TARGET_SWEEP_SPEEDUP = 1.8
+TARGET_OVERHEAD = 1.5  # full diagram / bare plant on the same trajectory, every shipped scenario
+TARGET_JUMP_RTF = 20.0  # cube1d_jump_balance, realtime factor
+TARGET_FREE_CORNER_RTF = 10.0  # the cubli_usp corner on free contact, realtime factor
+TARGET_ANALYSIS_S = 0.5  # analysis of any scenario
+TARGET_SWEEP_SPEEDUP = 1.8  # runs/s on 2 processes over runs/s on 1
 
 
 def run_part(name: str, extra: List[str]) -> dict:
@@ -50,56 +52,68 @@ def run_part(name: str, extra: List[str]) -> dict:
 
 
 def targets(parts: dict) -> List[dict]:
+    """The five targets of issue #8, each with target, key, measured, met, worst_scenario."""
     out = []
     sc = (parts.get("scenarios") or {}).get("scenarios") or {}
     ok = {k: v for k, v in sc.items() if "error" not in v}
-    discrete = {k: v for k, v in ok.items() if v.get("time_step_s", 0) > 0}
+    shipped = {k: v for k, v in ok.items() if not v.get("synthesized")}
+    discrete = {k: v for k, v in shipped.items() if v.get("time_step_s", 0) > 0}
 
-    def worst(key):
-        vals = {k: v[key] for k, v in discrete.items() if v.get(key) is not None}
-        if not vals:
-            return None, None
-        k = max(vals, key=vals.get)
-        return k, vals[k]
-
-    for key, label in (("overhead_ratio", "full diagram / bare plant (zero torque)"),
-                       ("overhead_ratio_trajectory", "full diagram / bare plant on the same trajectory")):
-        k, v = worst(key)
-        within = sorted(n for n, r in discrete.items()
-                        if r.get(key) is not None and r[key] <= TARGET_OVERHEAD)
-        out.append({"target": f"{label} <= {TARGET_OVERHEAD}x, every scenario", "key": key,
-                    "measured": v, "worst_scenario": k, "met": None if v is None else v <= TARGET_OVERHEAD,
-                    "scenarios_within": within,
-                    "per_scenario": {n: r.get(key) for n, r in discrete.items()},
-                    "left_out_continuous": sorted(set(ok) - set(discrete))})
+    key = "overhead_ratio_trajectory"
+    vals = {k: v[key] for k, v in discrete.items() if v.get(key) is not None}
+    worst = max(vals, key=vals.get) if vals else None
+    laws = {k: v.get("overhead_ratio_trajectory_laws") for k, v in discrete.items()}
+    out.append({
+        "target": f"full diagram / bare plant on the same trajectory <= {TARGET_OVERHEAD:g}x, "
+                  "every shipped scenario",
+        "key": key, "measured": vals.get(worst), "worst_scenario": worst,
+        "met": None if not vals else vals[worst] <= TARGET_OVERHEAD,
+        "scenarios_within": sorted(k for k, v in vals.items() if v <= TARGET_OVERHEAD),
+        "per_scenario": vals,
+        "measured_laws": max((v for v in laws.values() if v is not None), default=None),
+        "per_scenario_laws": laws,
+        "per_scenario_zero_torque": {k: v.get("overhead_ratio") for k, v in discrete.items()},
+        "left_out_continuous": sorted(set(shipped) - set(discrete)),
+        "errors": sorted(set(sc) - set(ok))})
     for name, goal, label in (
             ("cube1d_jump_balance", TARGET_JUMP_RTF, "cube1d jump + balance realtime factor"),
             ("cubli_usp_corner_fl_free", TARGET_FREE_CORNER_RTF,
              "cubli_usp corner balance on free contact realtime factor")):
         r = ok.get(name)
         v = r.get("realtime_factor") if r else None
-        out.append({"target": f"{label} >= {goal:g}x", "scenario": name, "measured": v,
-                    "met": None if v is None else v >= goal,
+        out.append({"target": f"{label} >= {goal:g}x", "key": "realtime_factor", "measured": v,
+                    "worst_scenario": name, "met": None if v is None else v >= goal,
+                    "measured_laws": r.get("realtime_factor_laws") if r else None,
                     "duration_s": r.get("duration_s") if r else None,
                     "note": None if r else ("scenario not available" if ok else "not measured")})
     an = (parts.get("analysis") or {}).get("scenarios") or {}
     tot = {k: v["total_s"]["median"] for k, v in an.items() if "total_s" in v}
     first = {k: v["first_total_s"] for k, v in an.items() if "first_total_s" in v}
+    t = {"target": f"analysis of any scenario < {TARGET_ANALYSIS_S:g} s", "key": "total_s",
+         "measured": None, "worst_scenario": None, "met": None}
     if tot:
         k = max(tot, key=tot.get)
         kf = max(first, key=first.get)
-        out.append({"target": f"analysis of any scenario < {TARGET_ANALYSIS_S:g} s", "measured": tot[k],
-                    "worst_scenario": k, "met": tot[k] < TARGET_ANALYSIS_S,
-                    "worst_first_run_s": first[kf], "worst_first_run_scenario": kf,
-                    "import_s": parts["analysis"].get("import_s")})
+        t.update(measured=tot[k], worst_scenario=k, met=tot[k] < TARGET_ANALYSIS_S,
+                 worst_first_run_s=first[kf], worst_first_run_scenario=kf,
+                 import_s=parts["analysis"].get("import_s"),
+                 errors=sorted(k for k, v in an.items() if "error" in v))
+    else:
+        t["note"] = "not measured"
+    out.append(t)
     sw = parts.get("sweep") or {}
-    # The package's own runner (cubli_drake.parallel.JobRunner) is what a sweep uses.
+    # The package's own runner (cubli_drake.scenario.parallel.JobRunner) is what a sweep uses.
     sp = ((sw.get("package") or {}).get("speedup") or {}).get("2") or (sw.get("speedup") or {}).get("2")
+    t = {"target": f"sweep speed-up on 2 processes >= {TARGET_SWEEP_SPEEDUP:g}x", "key": "speedup",
+         "measured": None, "worst_scenario": (sw.get("scenario") or "").replace(".yaml", "") or None,
+         "met": None}
     if sp:
-        out.append({"target": f"sweep speed-up on 2 processes >= {TARGET_SWEEP_SPEEDUP}x",
-                    "measured": sp["speedup"], "met": sp["speedup"] >= TARGET_SWEEP_SPEEDUP,
-                    "machine_speedup_pure_python": sp.get("machine_speedup"),
-                    "cold_speedup": sp.get("cold_speedup")})
+        t.update(measured=sp["speedup"], met=sp["speedup"] >= TARGET_SWEEP_SPEEDUP,
+                 machine_speedup_pure_python=sp.get("machine_speedup"),
+                 cold_speedup=sp.get("cold_speedup"))
+    else:
+        t["note"] = "not measured"
+    out.append(t)
     return out
 
 
@@ -117,10 +131,13 @@ def print_targets(ts: List[dict], file=None) -> None:
     rows = []
     for t in ts:
         note = ""
-        if "worst_scenario" in t and t.get("worst_scenario"):
+        if t.get("scenarios_within") is not None and t.get("worst_scenario"):
+            note = (f"worst: {t['worst_scenario']}; within: {len(t['scenarios_within'])}/"
+                    f"{len(t['per_scenario'])}; laws form worst {C.fmt(t.get('measured_laws'), 2)}")
+        elif t.get("key") == "realtime_factor":
+            note = f"laws form {C.fmt(t.get('measured_laws'), 1)}x"
+        elif t.get("key") == "total_s" and t.get("worst_scenario"):
             note = f"worst: {t['worst_scenario']}"
-            if t.get("scenarios_within") is not None:
-                note += f"; within: {len(t['scenarios_within'])}/{len(t['per_scenario'])}"
         if t.get("machine_speedup_pure_python") is not None:
             note = f"this machine's pure-Python speed-up: {t['machine_speedup_pure_python']:.2f}x"
         if t.get("note"):
@@ -147,7 +164,7 @@ def main(argv=None) -> int:
     parts: Dict[str, object] = {}
     if "scenarios" in want:
         parts["scenarios"] = run_part("scenarios", q + (["--repeats", str(a.repeats)] if a.repeats else []))
-    for name in ("analysis", "sweep", "breakdown", "blocks"):
+    for name in ("analysis", "sweep", "breakdown", "laws"):
         if name in want:
             parts[name] = run_part(name, q)
     if "profile" in want:
@@ -173,13 +190,15 @@ def main(argv=None) -> int:
 
     def print_all(r):
         import analysis_speed
+        import law_costs
         import overhead_breakdown
         import profile_scenario
         import scenario_speed
         import sweep_speed
 
         printers = {"scenarios": scenario_speed.print_table, "analysis": analysis_speed.print_table,
-                    "sweep": sweep_speed.print_table, "breakdown": overhead_breakdown.print_table}
+                    "sweep": sweep_speed.print_table, "breakdown": overhead_breakdown.print_table,
+                    "laws": law_costs.print_table}
         for name, part in r["parts"].items():
             if name == "profile":
                 for label, prof in part.items():

@@ -2,8 +2,9 @@
 
     python benchmarks/summarize.py benchmarks/results/py311.json benchmarks/results/py312.json
 
-Prints the scenario figures, analysis totals, sweep speed-ups and targets as Markdown,
-for the README's "Measured" section.
+Prints the scenario figures (both forms of the builder: ``board`` and ``laws``), analysis
+totals, sweep speed-ups, the law costs per tick and the targets as Markdown, for the
+README's "Measured" section.
 """
 
 from __future__ import annotations
@@ -27,6 +28,14 @@ def md_table(headers: List[str], rows: List[List[str]]) -> str:
     return "\n".join(out)
 
 
+def _laws_figure(s: dict, cont: bool) -> str:
+    """The laws form's us/step (a file of the previous scripts: its all-Python blocks)."""
+    if cont:
+        return C.fmt(s.get("full_laws_us_per_sim_ms"))
+    v = s.get("full_laws_us_per_step") or s.get("full_python_blocks_us_per_step") or {}
+    return C.fmt(v.get("median"))
+
+
 def scenarios(results: List[dict]) -> str:
     names = []
     for r in results:
@@ -35,15 +44,16 @@ def scenarios(results: List[dict]) -> str:
                 names.append(n)
     headers = ["scenario"]
     for _ in results:
-        headers += ["bare us/step", "bare on traj.", "full us/step", "full, best run",
-                    "full, all-Python blocks", "overhead", "overhead (traj.)", "realtime x", "cpu/wall"]
+        headers += ["bare us/step", "bare on traj.", "board us/step", "board, best run",
+                    "laws us/step", "overhead", "overhead (traj.)", "laws overhead (traj.)",
+                    "realtime x", "cpu/wall"]
     rows = []
     for n in names:
         row = [n]
         for r in results:
             s = r["parts"]["scenarios"]["scenarios"].get(n, {"error": "absent"})
             if "error" in s:
-                row += ["error"] + [""] * 8
+                row += ["error"] + [""] * 9
                 continue
             cont = s["time_step_s"] <= 0
             row += [C.fmt(s["bare_us_per_sim_ms"] if cont else s["bare_us_per_step"]["median"]),
@@ -52,10 +62,10 @@ def scenarios(results: List[dict]) -> str:
                     + f" ±{C.fmt(s['full_wall_s']['spread_pct'], 0)}%",
                     C.fmt(s["full_wall_s"]["min"] / s["duration_s"] * 1e3 if cont
                           else s["full_us_per_step"]["min"]),
-                    "-" if cont or "full_python_blocks_us_per_step" not in s
-                    else C.fmt(s["full_python_blocks_us_per_step"]["median"]),
+                    _laws_figure(s, cont),
                     "-" if cont else C.fmt(s["overhead_ratio"], 2),
                     C.fmt(s["overhead_ratio_trajectory"], 2),
+                    C.fmt(s.get("overhead_ratio_trajectory_laws"), 2),
                     C.fmt(s["realtime_factor"]), C.fmt(s.get("cpu_fraction_min"), 2)]
         rows.append(row)
     return md_table(headers, rows)
@@ -65,17 +75,17 @@ def analysis(results: List[dict]) -> str:
     names = list(results[0]["parts"]["analysis"]["scenarios"])
     headers = ["scenario"]
     for r in results:
-        headers += ["linearize", "ctrb", "lqr", "closed loop", "total s", "first run s"]
+        headers += ["robot", "linearize", "ctrb", "lqr", "closed loop", "total s", "first run s"]
     rows = []
     for n in names:
         row = [n]
         for r in results:
             a = r["parts"]["analysis"]["scenarios"].get(n, {"error": "absent"})
             if "error" in a:
-                row += ["error"] + [""] * 5
+                row += ["error"] + [""] * 6
                 continue
             m = a["median_s"]
-            row += [C.fmt(m.get("linearize"), 3), C.fmt(m.get("controllability"), 3),
+            row += [C.fmt(m.get("load_robot"), 3), C.fmt(m.get("linearize"), 3), C.fmt(m.get("controllability"), 3),
                     C.fmt(m.get("lqr_design"), 3), C.fmt(m.get("closed_loop"), 3),
                     C.fmt(a["total_s"]["median"], 3), C.fmt(a["first_total_s"], 3)]
         rows.append(row)
@@ -104,21 +114,30 @@ def sweep(results: List[dict]) -> str:
                      "OpenBLAS thread CPU s per run"], rows)
 
 
-def blocks(results: List[dict]) -> str:
+def law_costs(results: List[dict]) -> str:
+    """Per scenario, form and board: the tick and each law's update and outputs, us per tick."""
     rows = []
-    names = list((results[0]["parts"].get("blocks") or {}).get("blocks", {}))
-    for name in names:
-        row = [name]
-        for r in results:
-            b = ((r["parts"].get("blocks") or {}).get("blocks") or {}).get(name, {})
-            py, cp = b.get("python"), b.get("compiled")
-            row.append(f"{C.fmt(py['us_per_tick']['median'])} ({py['systems']})" if py else "-")
-            row.append(f"{C.fmt(cp['us_per_tick']['median'])} ({cp['systems']})" if cp else "-")
-        rows.append(row)
-    heads = ["block"]
     for r in results:
-        heads += [f"Python, {_label(r)}", f"compiled, {_label(r)}"]
-    return md_table(heads, rows)
+        part = (r["parts"].get("laws") or {}).get("scenarios") or {}
+        for name, sc in part.items():
+            if "error" in sc:
+                rows.append([_label(r), name, "error", "", "", "", "", "", ""])
+                continue
+            for form, f in sc["forms"].items():
+                for bname, b in f["boards"].items():
+                    rows.append([_label(r), f"{name} [{form}]", bname, C.fmt(b["tick_us"]),
+                                 C.fmt(b["adapter_us"]), C.fmt(b["output_cached_us_per_tick"]), "",
+                                 "", C.fmt(b["us_per_plant_step"])])
+                    if form == "laws":
+                        continue
+                    for lname, law in b["laws"].items():
+                        rows.append(["", "", f"{lname} ({law['type']})", "", "", "",
+                                     C.fmt(law["update_us_per_tick"]),
+                                     f"{C.fmt(law['output_tick_us_per_tick'])} / "
+                                     f"{C.fmt(law['output_cached_us_per_tick'])}", ""])
+    return md_table(["", "scenario [form]", "board / law", "tick us", "adapter us",
+                     "cached outputs us", "update us", "output us (tick / cached)",
+                     "us per plant step"], rows)
 
 
 def targets(results: List[dict]) -> str:
@@ -143,7 +162,7 @@ def main(argv=None) -> int:
     for r in results:
         sections.append((f"Analysis, {_label(r)} (median seconds)", analysis, [r]))
     sections += [("Sweep", sweep, results),
-                 ("One block per 5 ms tick, us (leaf systems it adds)", blocks, results),
+                 ("Law costs per 5 ms tick inside a run, us", law_costs, results),
                  ("Targets", targets, results)]
     for title, fn, rs in sections:
         try:
