@@ -2,7 +2,7 @@
 
 Every script prints a table by default and one JSON object on stdout with ``--json``
 (progress goes to stderr either way).  Nothing here asserts a time: benchmarks print
-figures, the targets of issue #8 are compared in ``run.py`` and printed as pass/miss.
+figures, the targets of issue #15 are compared in ``run.py`` and printed as pass/miss.
 Every scenario is built by the one builder and run by the one run function
 (``cubli_drake.scenario.builder.build``, ``cubli_drake.scenario.run.run``).
 """
@@ -216,7 +216,7 @@ def load(path_or_name: str, overrides: Sequence[str] = ()):
     return load_scenario(p, overrides=overrides)
 
 
-# Benchmark-only variants of shipped scenarios for the targets of issue #8 that no shipped
+# Benchmark-only variants of shipped scenarios for the targets of issue #15 that no shipped
 # file covers.  name -> (base file stem, overrides in the order they apply (each is
 # validated as it applies: the hold goes before the free pivot), why)
 SYNTHESIZED = {
@@ -224,7 +224,7 @@ SYNTHESIZED = {
         "cubli_usp_corner_fl",
         ["initial.hold_until=0.0", "plant.pivot=free", "estimator=!TrueState {}",
          "controller.start=0.0", "duration=10.0"],
-        "issue #8 target 'cubli_usp corner balance on free contact, 10 s': "
+        "issue #15 target 'cubli_usp corner balance on free contact, 10 s': "
         "cubli_usp_corner_fl.yaml on plant.pivot = free for 10 s; no hand hold (the free "
         "pivot has none), so no estimator start-up window either: true state, controller "
         "on from t = 0",

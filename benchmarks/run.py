@@ -1,4 +1,4 @@
-"""Run every benchmark and compare the figures with the targets of issue #8.
+"""Run every benchmark and compare the figures with the targets of issue #15.
 
     python benchmarks/run.py            # tables
     python benchmarks/run.py --json     # one JSON object on stdout (progress on stderr)
@@ -52,7 +52,7 @@ def run_part(name: str, extra: List[str]) -> dict:
 
 
 def targets(parts: dict) -> List[dict]:
-    """The five targets of issue #8, each with target, key, measured, met, worst_scenario."""
+    """The five targets of issue #15, each with target, key, measured, met, worst_scenario."""
     out = []
     sc = (parts.get("scenarios") or {}).get("scenarios") or {}
     ok = {k: v for k, v in sc.items() if "error" not in v}
@@ -127,7 +127,7 @@ def quality(parts: dict, load_start) -> dict:
 
 
 def print_targets(ts: List[dict], file=None) -> None:
-    print("Targets of issue #8 (printed, not asserted)", file=file)
+    print("Targets of issue #15 (printed, not asserted)", file=file)
     rows = []
     for t in ts:
         note = ""
