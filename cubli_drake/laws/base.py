@@ -11,7 +11,8 @@ and at any time its outputs are
     y = output(x, u, t)                                   (``output``)
 
 which read the inputs only for the outputs named in ``feedthrough`` (all others are
-functions of the state, and of the time for those in ``time_outputs``).  ``u`` is a
+functions of the state, and of the time for those in ``time_outputs``); a feedthrough
+output reads every input unless ``feedthrough_inputs`` names the ones it reads.  ``u`` is a
 dict from input name to a 1-D array; ``output`` returns a tuple in the order of
 ``outputs``.  A law with ``initializes`` also runs ``initialize`` once at Drake's
 Initialize (a sensor's first sample at t = 0).
@@ -27,7 +28,7 @@ same code runs on floats and on AutoDiffXd (``Linearize``, ``cubli_drake.analysi
 """
 
 from dataclasses import dataclass
-from typing import Dict, FrozenSet, List, Sequence, Tuple
+from typing import Dict, FrozenSet, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
@@ -58,6 +59,8 @@ class Law:
     inputs: Tuple[Port, ...] = ()
     outputs: Tuple[Port, ...] = ()
     feedthrough: FrozenSet[str] = frozenset()  # outputs that read the inputs
+    # For a feedthrough output, the inputs it reads (absent: all of them).
+    feedthrough_inputs: Mapping[str, FrozenSet[str]] = {}
     time_outputs: FrozenSet[str] = frozenset()  # outputs that read the time
     initializes: bool = False
 
@@ -74,6 +77,12 @@ class Law:
     def initialize(self, x: np.ndarray, u: Dict[str, np.ndarray], t) -> np.ndarray:
         """The state after Drake's Initialize (default: unchanged)."""
         return x
+
+    def reads(self, output: str) -> FrozenSet[str]:
+        """The inputs the output ``output`` reads (none unless it is a feedthrough output)."""
+        if output not in self.feedthrough:
+            return frozenset()
+        return frozenset(self.feedthrough_inputs.get(output, (p.name for p in self.inputs)))
 
     def step(self, x, u, t):
         """(next state, outputs) of one tick: the form the papers write a block in."""

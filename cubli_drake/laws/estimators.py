@@ -80,6 +80,8 @@ class TiltFusion(Law):
                                             slice(10, 13), slice(13, 16), 16, 17, 18)
     SIZE = 19
     feedthrough = frozenset({"angular_velocity"})
+    # (the gyro input: "gyro" of one IMU, or "gyros" of several)
+    feedthrough_inputs = {"angular_velocity": frozenset({"gyro", "gyros"})}
 
     def __init__(self, name: str, period: float, kp: float, ki: float, bias_window: float = 1.0):
         self.name = name

@@ -60,6 +60,7 @@ class JumpSupervisor(Law):
     """
 
     feedthrough = frozenset({"command"})
+    feedthrough_inputs = {"command": frozenset({"balance_torque"})}
 
     def __init__(self, num_wheels: int, wheel: int, R_BM, config: JumpConfig, period: float,
                  torque_limit: float, num_brakes: int = 1, brake: int = 0,
