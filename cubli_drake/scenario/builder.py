@@ -30,7 +30,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..control import config as kinds
@@ -62,6 +62,34 @@ OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_cu
                  "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
 
 
+class SignalLogs:
+    """The logged signals of a built diagram: one ``Multiplexer`` of them into one
+    ``VectorLogSink`` (Drake charges every leaf system at every plant step, so one logger
+    rather than one per signal).  ``names`` in the order stacked; ``read(context)`` gives
+    the sample times and each signal's samples (rows = the signal's entries)."""
+
+    def __init__(self, names: Sequence[str], sizes: Sequence[int], sink):
+        self.names = list(names)
+        self.sink = sink
+        edges = np.cumsum([0, *sizes])
+        self._rows = {n: slice(int(a), int(b)) for n, a, b in zip(self.names, edges[:-1], edges[1:])}
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._rows
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def read(self, context):
+        """(sample times, {signal: its samples}) logged so far in the root ``context``."""
+        log = self.sink.FindLog(context)
+        data = log.data()
+        return log.sample_times(), {n: data[rows] for n, rows in self._rows.items()}
+
+
 @dataclass
 class ScenarioDiagram:
     """What ``build`` made: the Diagram, the station, the laws and the loggers."""
@@ -72,7 +100,7 @@ class ScenarioDiagram:
     spec: RobotSpec
     wiring: Wiring  # the firmware laws outside the station
     initial_state: np.ndarray  # the plant's [q; v] at t = 0
-    loggers: Dict[str, object] = field(default_factory=dict)  # VectorLogSinks by signal
+    logs: Optional[SignalLogs] = None  # the logged signals
     ports: Dict[str, object] = field(default_factory=dict)  # every firmware law output
     controller: Optional[object] = None  # the controller law
     estimator: Optional[object] = None  # the estimator law (None for the true state)
@@ -311,8 +339,6 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     if station.HasOutputPort("motor_current"):
         out_ports["motor_current"] = station.GetOutputPort("motor_current")
     if station.imu_names and "imu_bias" in logs:  # every IMU's true biases, stacked
-        from pydrake.systems.primitives import Multiplexer
-
         mux = b.AddSystem(Multiplexer([6] * len(station.imu_names)))
         mux.set_name("imu_biases")
         for k, imu in enumerate(station.imu_names):
@@ -323,11 +349,17 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     for name, src in signals.items():
         if src is not None:
             out_ports[name] = ports[src] if src in ports else sources[src]
-    loggers = {}
-    for name in logs:
-        if name in out_ports:
-            loggers[name] = LogVectorOutput(out_ports[name], b, s.log_period)
-            loggers[name].set_name(f"log_{name}")
+    logged = [name for name in dict.fromkeys(logs) if name in out_ports]
+    signal_logs = None
+    if logged:
+        sizes = [out_ports[name].size() for name in logged]
+        mux = b.AddSystem(Multiplexer(sizes))
+        mux.set_name("logged_signals")
+        for k, name in enumerate(logged):
+            b.Connect(out_ports[name], mux.get_input_port(k))
+        sink = LogVectorOutput(mux.get_output_port(), b, s.log_period)
+        sink.set_name("log")
+        signal_logs = SignalLogs(logged, sizes, sink)
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
@@ -345,5 +377,5 @@ def build(s: Scenario, meshcat=None, form: str = "board",
             b.Connect(out_ports["brake_engaged"], extras.GetInputPort("brake_engaged"))
     diagram = b.Build()
     diagram.set_name(s.name or "scenario")
-    return ScenarioDiagram(diagram, station, s, spec, wiring, x0, loggers, ports,
+    return ScenarioDiagram(diagram, station, s, spec, wiring, x0, signal_logs, ports,
                            controller=controller, estimator=estimator, supervisor=supervisor)

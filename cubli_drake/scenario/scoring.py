@@ -94,9 +94,11 @@ def score(sd, context, wall: float) -> SimulationResult:
     """The result of a finished run of the ScenarioDiagram ``sd`` in ``context``."""
     s, cube = sd.scenario, sd.cube
     plant = cube.plant
-    log = {k: v.FindLog(context) for k, v in sd.loggers.items()}
-    states = log["plant_state"].data()
-    times = log["plant_state"].sample_times()
+    if sd.logs is None or "plant_state" not in sd.logs:
+        raise ValueError(f"{s.name or 'scenario'}: the run logged no plant_state (build's logs): "
+                         "nothing to score")
+    times, log = sd.logs.read(context)
+    states = log["plant_state"]
     up0 = equilibrium_pose(cube, s.target_equilibrium()).rotation().matrix().T @ [0, 0, 1.0]
     scratch = plant.CreateDefaultContext()
     tilt = np.empty(len(times))
@@ -111,13 +113,13 @@ def score(sd, context, wall: float) -> SimulationResult:
     wheel = np.array([states[nq + j.velocity_start()] for j in cube.wheel_joints])
     est_err = None
     if "estimated_quaternion" in log:
-        q = log["estimated_quaternion"].data()
+        q = log["estimated_quaternion"]
         est_err = np.array([tilt_error(q[:, k], R_true[k]) for k in range(q.shape[1])])
-    fallen = bool("fallen" in log and log["fallen"].data()[0, -1] > 0.5)
+    fallen = bool("fallen" in log and log["fallen"][0, -1] > 0.5)
     if "mode" in log:  # a jump: "fallen" is also the supervisor giving up
-        fallen = bool(log["mode"].data()[0, -1] == STOPPED or fallen)
+        fallen = bool(log["mode"][0, -1] == STOPPED or fallen)
     return SimulationResult(
         scenario=s, times=times, tilt=tilt, wheel_speed=wheel,
-        torque=log["torque"].data() if "torque" in log else np.zeros((0, 0)),
+        torque=log["torque"] if "torque" in log else np.zeros((0, 0)),
         states=states, estimator_error=est_err, fallen=fallen, wall_time_s=wall,
-        logs={k: v.data() for k, v in log.items()})
+        logs=log)

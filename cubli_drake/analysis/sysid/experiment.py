@@ -115,13 +115,12 @@ def simulate_realization(scenario: Scenario, multisine: Multisine, periods: int,
     s.log_period = T
     s.random_seed = int(seed)
     sd = build(s, logs=LOGS)
-    if "motor_current" not in sd.loggers:
+    if sd.logs is None or "motor_current" not in sd.logs:
         raise SysidError(f"robot {spec.name!r}: the motor model has no current output (K_t unknown)")
     simulator = sd.simulator()
     simulator.AdvanceTo(t_end)
     ctx = simulator.get_context()
-    data = {k: v.FindLog(ctx) for k, v in sd.loggers.items()}
-    times = data["excitation"].sample_times()
+    times, data = sd.logs.read(ctx)
     # The loggers publish before the tick's updates: the sample at (k + 1) T holds the
     # command applied over [k T, (k + 1) T) and the sensors' samples taken at k T.
     # Sampled sensors (IMUs, encoders) and the estimator hold their tick-k T samples at
@@ -133,11 +132,11 @@ def simulate_realization(scenario: Scenario, multisine: Multisine, periods: int,
     sl_sensor = sl if not true_state else sl_state
     cube = sd.cube
     R_BM = cube.X_BM.rotation().matrix()
-    quat = data["controller_quaternion"].data()[:, sl_sensor]
+    quat = data["controller_quaternion"][:, sl_sensor]
     theta = np.array([hinge_angle_and_rate(unit_quaternion(q), np.zeros(3), R_BM)[0] for q in quat.T])
-    rate = (R_BM.T @ data["controller_angular_velocity"].data()[:, sl_sensor])[0]
-    wheel = data["measured_wheel_speed"].data()[w, sl_sensor]
-    x = data["plant_state"].data()
+    rate = (R_BM.T @ data["controller_angular_velocity"][:, sl_sensor])[0]
+    wheel = data["measured_wheel_speed"][w, sl_sensor]
+    x = data["plant_state"]
     nq = cube.plant.num_positions()
     th_true = x[cube.pivot_joint.position_start(), sl_state]
     rate_true = x[nq + cube.pivot_joint.velocity_start(), sl_state]
@@ -148,9 +147,9 @@ def simulate_realization(scenario: Scenario, multisine: Multisine, periods: int,
         std = measurement_noise_std(spec)
         rng = np.random.default_rng(int(seed) + 7919)
         y = y + np.array([[std[o]] for o in OUTPUTS]) * rng.standard_normal(y.shape)
-    cur = data["motor_current"].data()[w]
-    return SysidRun(r=data["excitation"].data()[0, sl], u=cur[sl], y=y, y_true=y_true, times=times[sl],
-                    fallen=bool(data["fallen"].data()[0, -1] > 0.5),
+    cur = data["motor_current"][w]
+    return SysidRun(r=data["excitation"][0, sl], u=cur[sl], y=y, y_true=y_true, times=times[sl],
+                    fallen=bool(data["fallen"][0, -1] > 0.5),
                     max_abs_current=float(np.max(np.abs(cur[k_start:]))),
                     max_tilt=float(np.max(np.abs(th_true[skip_periods * multisine.samples_per_period:]))),
                     simulated_s=float(t_end))
