@@ -127,8 +127,8 @@ class ControllerLaw(Law):
             return self._pack(np.zeros(n), 0.0, self.reset_internal(z))
         q = u["quaternion"]
         qq = q @ q
-        total = qq + np.sum(u["angular_velocity"]) + np.sum(u["wheel_angle"]) + np.sum(u["wheel_speed"])
-        if not (scalar.isfinite(total) and scalar.value(qq) > 1e-18):
+        if not (scalar.isfinite(qq) and scalar.value(qq) > 1e-18
+                and scalar.all_finite(u["angular_velocity"], u["wheel_angle"], u["wheel_speed"])):
             return self._pack(np.zeros(n), x[n], z)  # a bad sample: hold still
         u = dict(u)
         u["quaternion"] = q / scalar.sqrt(qq)
@@ -137,7 +137,7 @@ class ControllerLaw(Law):
         if fall_latch(scalar.value(x[n]) > 0.5, self.tilt(z, m, t), self.fall_limit):
             return self._pack(np.zeros(n), 1.0, z)
         tau = self.control(z, m, t)
-        if not scalar.isfinite(np.sum(tau)):
+        if not scalar.all_finite(tau):
             tau = np.zeros(n)  # never send NaN to a motor
         tau = saturate(tau, self.torque_limit)
         return self._pack(tau, 0.0, self.advance(z, m, tau, t))

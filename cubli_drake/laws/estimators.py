@@ -80,8 +80,11 @@ class TiltFusion(Law):
                                             slice(10, 13), slice(13, 16), 16, 17, 18)
     SIZE = 19
     feedthrough = frozenset({"angular_velocity"})
-    # (the gyro input: "gyro" of one IMU, or "gyros" of several)
-    feedthrough_inputs = {"angular_velocity": frozenset({"gyro", "gyros"})}
+    gyro_input = "gyro"  # the input the rate reads (subclasses with several IMUs: "gyros")
+
+    @property
+    def feedthrough_inputs(self):
+        return {"angular_velocity": frozenset({self.gyro_input})}
 
     def __init__(self, name: str, period: float, kp: float, ki: float, bias_window: float = 1.0):
         self.name = name
@@ -129,10 +132,12 @@ class TiltFusion(Law):
 
     def update(self, x, u, t):
         x = x.copy()
-        with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf input: handled below
+        ok = scalar.all_finite(*u.values())  # a NaN or infinity in a sample: not used
+        if ok:
             up, omega = self.measure(x, u)
-        uu = up @ up
-        if not (scalar.isfinite(uu + np.sum(omega)) and scalar.value(uu) > 1e-12):
+            uu = up @ up
+            ok = scalar.isfinite(uu) and scalar.value(uu) > 1e-12 and scalar.all_finite(omega)
+        if not ok:
             x[self._BAD] += 1
             x[self._OK] = 0.0
             return x
@@ -149,10 +154,9 @@ class TiltFusion(Law):
         return x
 
     def output(self, x, u, t):
-        with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf input: zero rate below
-            omega = self.rate(u)
-        if not scalar.isfinite(np.sum(omega)):
-            omega = np.zeros(3)
+        omega = self.rate(u) if scalar.all_finite(u[self.gyro_input]) else None
+        if omega is None or not scalar.all_finite(omega):
+            omega = np.zeros(3)  # a NaN or infinity in the gyro sample: no rate
         q = x[self._Q]
         return (q, omega - self.bias(x), self.bias(x), euler_eq8(q), x[self._OK:self._OK + 1],
                 x[self._BAD:self._BAD + 1])
@@ -226,7 +230,7 @@ class ComplementaryFilter(TiltFusion):
         # and the state before the update).
         nxt = super().update(x, u, t)
         w = self.rate(u) - self.bias(x)
-        if scalar.isfinite(np.sum(w)):
+        if scalar.all_finite(w):
             nxt[self.SIZE:] = w
         return nxt
 
@@ -239,6 +243,8 @@ class MultiAccelerometerTilt(TiltFusion):
     body).  Eq. (36) and the mean rate are each one product with a 3 x 3N matrix built
     offline.
     """
+
+    gyro_input = "gyros"
 
     def __init__(self, X_BS: Sequence[RigidTransform], period: float = 0.005,
                  kp: float = Ahrs.KP, ki: float = Ahrs.KI, bias_window: float = 1.0,

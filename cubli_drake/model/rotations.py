@@ -16,11 +16,18 @@ from . import scalar
 E_Z = np.array([0.0, 0.0, 1.0])
 
 
+def _items(a):
+    """The entries of a small vector as Python scalars (floats, or AutoDiffXd objects):
+    scalar arithmetic on them is the same IEEE arithmetic as on numpy's float64 scalars,
+    several times cheaper per operation."""
+    return a.tolist() if isinstance(a, np.ndarray) else a
+
+
 def cross3(a, b) -> np.ndarray:
     """a x b of 3-vectors; ten times cheaper than np.cross on 3-vectors, which matters in
     code that runs at every controller tick."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
+    a0, a1, a2 = _items(a)
+    b0, b1, b2 = _items(b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
@@ -31,8 +38,8 @@ def skew(v) -> np.ndarray:
 
 def quat_multiply(p, q) -> np.ndarray:
     """Hamilton product p (x) q of [w, x, y, z] quaternions (paper 003 eq. 13)."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
+    pw, px, py, pz = _items(p)
+    qw, qx, qy, qz = _items(q)
     return np.array([
         pw * qw - px * qx - py * qy - pz * qz,
         pw * qx + px * qw + py * qz - pz * qy,
@@ -52,7 +59,7 @@ def quat_about_z(angle) -> np.ndarray:
 
 def quat_to_rotation(q) -> np.ndarray:
     """R_WB of a unit quaternion [w, x, y, z] (paper 000 eq. 7)."""
-    w, x, y, z = q
+    w, x, y, z = _items(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (w * y + x * z)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -69,7 +76,7 @@ def unit_quaternion(q) -> np.ndarray:
 def up_components(q):
     """The third row of R_WB (paper 000 eq. 7), the world's up in the body frame, as
     three scalars."""
-    w, x, y, z = q
+    w, x, y, z = _items(q)
     return 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
 
 

@@ -87,12 +87,20 @@ def isfinite(x) -> bool:
     return math.isfinite(value(x))
 
 
-def all_finite(a) -> bool:
-    """True when every entry of ``a`` is finite (on the values)."""
-    a = np.asarray(a)
-    if a.dtype == object:
-        return all(math.isfinite(value(v)) for v in a.ravel())
-    return bool(np.all(np.isfinite(a)))
+def all_finite(*arrays) -> bool:
+    """True when every entry of every array is finite (on the values)."""
+    for a in arrays:
+        if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1:
+            if not all(map(math.isfinite, a.tolist())):  # cheapest on small vectors
+                return False
+            continue
+        a = np.asarray(a)
+        if a.dtype == object:
+            if not all(math.isfinite(value(v)) for v in a.ravel()):
+                return False
+        elif not np.all(np.isfinite(a)):
+            return False
+    return True
 
 
 def floor(a):
