@@ -23,9 +23,9 @@ depend on cProfile's overhead:
   Python ``LeafSystem`` computing the same pulse from the time at each evaluation (a
   benchmark-only control, with an empty and a one-window list): what a Python system
   read at every plant step costs.
-- ``motor``: the robot's motor model (``station.drive.make_motor``: Gains, Adders,
-  Saturations and, for cubli_usp, the friction ``SymbolicVectorSystem``) between a zero
-  command and the plant, against a zero actuation source.
+- ``motor``: the robot's motor model (``station.drive.make_motor``: a ``Multiplexer``
+  of the command and the plant state and one ``SymbolicVectorSystem`` of the wheel
+  torques) between a zero command and the plant, against a zero actuation source.
 - ``controller``: cube1d balancing on its edge (diagrams/cube1d_edge_lqr.yaml, 5 deg, LQR
   at 5 ms, true state), built by the one builder with no loggers in its two forms
   (``board``: the TrueState and LQR laws on one Board; ``laws``: one LeafSystem each),
@@ -331,7 +331,7 @@ def exp_motor(duration: float, repeats: int) -> Dict[str, object]:
         spec = load_robot(robot)
         f = spec.wheel_friction
         names = [f"{spec.motor.model} model",
-                 "friction SymbolicVectorSystem" if (f.coulomb or f.drag) else "no Coulomb/drag friction"]
+                 "Coulomb/drag friction" if (f.coulomb or f.drag) else "no Coulomb/drag friction"]
         out[f"{robot}/{pivot}"] = {"bare_us_per_step": _strip(base), "motor_us_per_step": _strip(motor),
                                    "motor_cost_us_per_step": motor["median"] - base["median"],
                                    "motor": names}

@@ -19,6 +19,8 @@ from cubli_drake.station.drive import (
     build_torque_motor,
     build_voltage_motor,
     make_motor,
+    motor_diagram,
+    motor_law,
     torque_constants,
     voltage_constants,
 )
@@ -92,7 +94,7 @@ def run_cube1d(command, duration=2.0, joint_damping=False, **motor_kw):
     """cube1d lying on the floor on its hinge, a constant motor command; final wheel speed."""
     b = DiagramBuilder()
     cube = add_cube_plant(b, load_robot("cube1d"), PlantConfig(pivot="hinge", joint_damping=joint_damping))
-    motor = make_motor(b, cube, **motor_kw)
+    motor = make_motor(b, cube, signals=["voltage"], **motor_kw)
     src = b.AddSystem(ConstantVectorSource(np.atleast_1d(np.asarray(command, float))))
     b.Connect(src.get_output_port(), motor.command)
     volts = LogVectorOutput(motor.voltage, b, 0.01)
@@ -253,7 +255,7 @@ def test_friction_leaves_viscous_to_the_plant_by_default():
     cube = add_cube_plant(b, load_robot("cubli_usp"), PlantConfig(pivot="ball"))  # joint damping on
     motor = make_motor(b, cube)
     assert not motor.friction_model.include_viscous
-    out = evaluate(motor.system, np.zeros(3), SPEEDS[3:])
+    out = evaluate(motor_diagram(motor.law, 3), np.zeros(3), SPEEDS[3:])
     assert out["friction"] == pytest.approx(eq76(SPEEDS[3:]) - B_W * SPEEDS[3:], rel=1e-12)
     assert cube.wheel_joints[0].default_damping() == B_W
 
@@ -354,24 +356,236 @@ def test_reaction_torque_acts_on_the_body():
 # ------------------------------------------------------------------ structure, bad inputs
 
 
-def test_named_ports_systems_and_autodiff():
+def leaf_names(diagram):
+    return [s.get_name() for s in diagram.GetSystems()]
+
+
+def test_the_drive_is_two_systems_with_named_ports_and_autodiff():
+    """make_motor adds a Multiplexer and one SymbolicVectorSystem (two leaf systems), and
+    one more per extra signal asked for; the torque system converts to AutoDiffXd."""
     b = DiagramBuilder()
     cube = add_cube_plant(b, load_robot("cube1d"), PlantConfig(pivot="hinge"))
-    motor = make_motor(b, cube, include_inductance=True)
+    before = b.GetSystems()
+    motor = make_motor(b, cube)
+    added = [s for s in b.GetSystems() if s not in before]
+    assert sorted(type(s).__name__ for s in added) == ["Multiplexer", "SymbolicVectorSystem"]
+    assert sorted(s.get_name() for s in added) == ["motor", "motor_inputs"]
     assert motor.model == "voltage" and motor.driver == "compensated"
-    assert motor.system.get_name() == "motor"
-    assert b.GetSubsystemByName("motor_wheel_speed_selector") is not None
-    names = [s.get_name() for s in motor.system.GetSystems()]
-    assert "supply_saturation" in names and "armature" in names
-    assert all(not n.startswith("drake/") for n in names)
-    for port in ("torque", "motor_torque", "friction", "current", "voltage"):
-        assert motor.system.HasOutputPort(port)
-    assert motor.command.get_name() == "command"
-    motor.system.ToAutoDiffXd()  # Linearize-compatible: all C++ primitives
+    assert motor.system.get_name() == "motor" and motor.command.get_name() == "u0"
+    assert motor.current is None and motor.voltage is None  # not asked for
+    motor.system.ToAutoDiffXd()  # Linearize-compatible
     b = DiagramBuilder()
-    usp = make_motor(b, add_cube_plant(b, load_robot("cubli_usp")))
-    assert usp.model == "torque" and usp.voltage is None and usp.current is None
+    cube = add_cube_plant(b, load_robot("cube1d"), PlantConfig(pivot="hinge"))
+    before = b.GetSystems()
+    motor = make_motor(b, cube, include_inductance=True, signals=["current", "voltage"])
+    assert len([s for s in b.GetSystems() if s not in before]) == 4
+    assert motor.system.num_discrete_state_groups() == 1  # the armature current
+    for port in (motor.current, motor.voltage):
+        assert port is not None
+    full = build_voltage_motor(motor.constants, 1)
+    assert [full.get_output_port(i).get_name() for i in range(full.num_output_ports())] == \
+        ["torque", "motor_torque", "friction", "current", "voltage"]
+    b = DiagramBuilder()
+    usp = make_motor(b, add_cube_plant(b, load_robot("cubli_usp")), signals=["friction"])
+    assert usp.model == "torque" and usp.friction is not None
     usp.system.ToAutoDiffXd()
+    with pytest.raises(MotorConfigError, match=r"no signal 'voltage' in the torque model"):
+        b = DiagramBuilder()
+        make_motor(b, add_cube_plant(b, load_robot("cubli_usp")), signals=["voltage"])
+
+
+def test_autodiff_gives_the_laws_slopes():
+    """The motor diagram's AutoDiffXd Jacobian at zero: d torque / d command = 1 (the
+    compensated driver, the current controller), d torque / d speed = -tau_c / w_s (the
+    smoothed Coulomb friction's slope) and -K_t K_e / R_m for the PWM driver."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+    def jacobian(system, n):
+        ad = system.ToAutoDiffXd()
+        ctx = ad.CreateDefaultContext()
+        seed = InitializeAutoDiff(np.zeros(2 * n)).reshape(-1)
+        ad.GetInputPort("command").FixValue(ctx, seed[:n])
+        ad.GetInputPort("wheel_speed").FixValue(ctx, seed[n:])
+        return ExtractGradient(ad.GetOutputPort("torque").Eval(ctx))
+
+    spec = load_robot("cubli_usp")
+    friction = WheelFrictionModel.from_spec(spec.wheel_friction, include_viscous=False)
+    J = jacobian(build_torque_motor(torque_constants(spec.motor), 3, friction=friction), 3)
+    np.testing.assert_allclose(J, np.hstack([np.eye(3), -TAU_C / 0.1 * np.eye(3)]), rtol=1e-12)
+    c = cube1d_voltage()
+    J = jacobian(build_voltage_motor(c, 1, driver="pwm"), 1)
+    np.testing.assert_allclose(J, [[1.0, -K_T * K_T / R_M]], rtol=1e-12)
+
+
+# ------------------------------------------------ bit for bit: the law and the primitives
+
+
+def primitive_chain(law, n):
+    """The drive as it was built from Drake primitives (Gain, Adder, Saturation,
+    LinearSystem, a SymbolicVectorSystem for the friction) before it became one
+    SymbolicVectorSystem: an independent reference for the arithmetic, bit for bit."""
+    from pydrake.symbolic import MakeVectorVariable, tanh
+    from pydrake.systems.primitives import (Adder, Gain, LinearSystem, PassThrough,
+                                            Saturation, SymbolicVectorSystem)
+
+    b = DiagramBuilder()
+    cmd = b.AddSystem(PassThrough(n))
+    speed = b.AddSystem(PassThrough(n))
+    b.ExportInput(cmd.get_input_port(), "command")
+    b.ExportInput(speed.get_input_port(), "wheel_speed")
+
+    def gain(k, port):
+        g = b.AddSystem(Gain(k, n))
+        b.Connect(port, g.get_input_port())
+        return g.get_output_port()
+
+    def add(p, q):
+        s = b.AddSystem(Adder(2, n))
+        b.Connect(p, s.get_input_port(0))
+        b.Connect(q, s.get_input_port(1))
+        return s.get_output_port()
+
+    def saturate(limit, port):
+        if not math.isfinite(limit):
+            return port
+        s = b.AddSystem(Saturation(-limit * np.ones(n), limit * np.ones(n)))
+        b.Connect(port, s.get_input_port())
+        return s.get_output_port()
+
+    c = law.constants
+    if law.model == "voltage":
+        K_t, R, K_e, V = c.torque_constant, c.resistance, c.back_emf_constant, c.supply_voltage
+        v = cmd.get_output_port()
+        if law.driver != "voltage":
+            v = gain(R / K_t, v)
+            if law.driver == "compensated":
+                v = add(v, gain(K_e, speed.get_output_port()))
+        v = saturate(V, v)
+        drive = add(v, gain(-K_e, speed.get_output_port()))
+        if law.has_current_state:
+            eye, h, tau_e = np.eye(n), law.time_step, c.electrical_time_constant
+            a = math.exp(-h / tau_e)
+            arm = b.AddSystem(LinearSystem(a * eye, (1.0 - a) / R * eye, eye, 0 * eye, h))
+            b.Connect(drive, arm.get_input_port())
+            i = arm.get_output_port()
+        else:
+            i = gain(1.0 / R, drive)
+        tm = gain(K_t, saturate(c.max_current, i))
+    else:
+        tm = saturate(c.max_torque, cmd.get_output_port())
+    f = law.friction
+    if f.is_zero:
+        torque = tm
+    else:
+        w = MakeVectorVariable(n, "w")
+        out = []
+        for wi in w:
+            e = tanh(wi / f.speed_band) * (f.coulomb + f.drag * wi * wi)
+            if f.include_viscous:
+                e = e + f.viscous * wi
+            out.append(e)
+        fs = b.AddSystem(SymbolicVectorSystem(input=w, output=out))
+        b.Connect(speed.get_output_port(), fs.get_input_port())
+        torque = add(tm, gain(-1.0, fs.get_output_port()))
+    b.ExportOutput(torque, "torque")
+    return b.Build()
+
+
+FRICTIONS = [WheelFrictionModel(),
+             WheelFrictionModel(viscous=B_W, include_viscous=True),
+             WheelFrictionModel(TAU_C, B_W, C_D, include_viscous=False),
+             WheelFrictionModel(TAU_C, B_W, C_D, include_viscous=True),
+             WheelFrictionModel(0.0, B_W, C_D, include_viscous=True),
+             WheelFrictionModel(TAU_C, B_W, 0.0, include_viscous=True)]
+
+
+def _laws():
+    from cubli_drake.station.drive import MotorLaw
+
+    c = cube1d_voltage()
+    for f in FRICTIONS:
+        for driver in ("compensated", "pwm", "voltage"):
+            yield MotorLaw("voltage", c, f, driver)
+        yield MotorLaw("voltage", dataclasses.replace(c, torque_limit=0.0), f, "compensated")
+        yield MotorLaw("torque", torque_constants(load_robot("cubli_usp").motor), f)
+        yield MotorLaw("torque", TorqueMotorConstants(), f)  # no limit
+    yield MotorLaw("voltage", c, FRICTIONS[3], "compensated", include_inductance=True,
+                   time_step=1e-3)
+
+
+@pytest.mark.parametrize("law", list(_laws()), ids=lambda law: f"{law.model}-{law.driver}")
+def test_the_drive_is_the_primitive_chain_bit_for_bit(law):
+    """The motor's SymbolicVectorSystem gives exactly the doubles of the primitive chain
+    it replaced (the trajectories stay bit-identical), over commands and speeds from
+    deep in the saturations to zero, for every driver, limit and friction; and the
+    numpy law (MotorLaw.evaluate, with the C library's tanh and pow as Drake's
+    evaluation calls them) agrees exactly."""
+    rng = np.random.default_rng(1)
+    n = 64
+    command = np.concatenate([rng.normal(0, 0.3, 16), rng.normal(0, 30, 16), np.zeros(8),
+                              rng.uniform(-1, 1, 24) * 1e-3])
+    speed = np.concatenate([rng.normal(0, 300, 24), rng.normal(0, 0.1, 16), np.zeros(8),
+                            rng.normal(0, 5, 16)])
+    ours = motor_diagram(law, n)
+    theirs = primitive_chain(law, n)
+    steps = 5 if law.has_current_state else 1
+    for k in range(steps):  # with the armature current: its discrete updates too
+        c1, c2 = ours.CreateDefaultContext(), theirs.CreateDefaultContext()
+        for system, ctx in ((ours, c1), (theirs, c2)):
+            system.GetInputPort("command").FixValue(ctx, command * (k + 1))
+            system.GetInputPort("wheel_speed").FixValue(ctx, speed)
+        if law.has_current_state:
+            for system, ctx in ((ours, c1), (theirs, c2)):
+                sim = Simulator(system, ctx)
+                sim.AdvanceTo(k * law.time_step)
+        a = ours.GetOutputPort("torque").Eval(c1)
+        assert np.array_equal(a, theirs.GetOutputPort("torque").Eval(c2))
+    if law.has_current_state:
+        return
+    assert np.array_equal(a, law.evaluate(command, speed)["torque"])
+
+
+def test_the_station_drive_is_the_law():
+    """The station's wheel_torque, from its one SymbolicVectorSystem reading the plant
+    state, is the law evaluated on the state's wheel speeds, bit for bit; with the brake
+    engaged the pads' torque (a second SymbolicVectorSystem on the same multiplexer) is
+    -T_b tanh(w / w_s) on the braked wheel's generalized force."""
+    from cubli_drake.laws.brake import BrakeConfig, pad_torque, slip_speed
+    from cubli_drake.station.station import StationConfig, make_station
+
+    spec = load_robot("cubli_eth")
+    st = make_station(spec, StationConfig(plant=PlantConfig(pivot="ball"), imus=False,
+                                          encoders=False, brake=BrakeConfig()))
+    leaves = {s.get_name(): s for s in st.diagram.GetSystems()}
+    assert {"drive_inputs", "motor", "brake_friction"} <= set(leaves)
+    ctx = st.diagram.CreateDefaultContext()
+    plant = st.cube.plant
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    speeds = np.array([250.0, -3.0, 0.04])
+    for j, w in zip(st.cube.wheel_joints, speeds):
+        j.set_angular_rate(pc, w)
+    command = np.array([0.2, -0.05, 0.001])
+    st.GetInputPort("wheel_torque_command").FixValue(ctx, command)
+    st.GetInputPort("brake_command").FixValue(ctx, np.zeros(3))
+    law = motor_law(st.cube)
+    assert np.array_equal(st.GetOutputPort("wheel_torque").Eval(ctx),
+                          law.evaluate(command, speeds)["torque"])
+    # The pads read the same multiplexer: [command (3); engaged (3); plant state].
+    mux = leaves["drive_inputs"]
+    inputs = mux.get_output_port().Eval(mux.GetMyContextFromRoot(ctx)).copy()
+    assert np.all(inputs[3:6] == 0.0)  # no brake engaged yet
+    inputs[3] = 1.0  # brake 0 engaged
+    pads = leaves["brake_friction"]
+    probe = pads.CreateDefaultContext()
+    pads.get_input_port().FixValue(probe, inputs)
+    force = pads.get_output_port().Eval(probe)
+    j = st.cube.plant.GetJointByName(spec.brakes[0].wheel_joint, st.cube.model)
+    T_b = spec.brakes[0].friction_torque
+    axial = mass_properties(spec).wheel_axial[spec.wheel_joints.index(spec.brakes[0].wheel_joint)]
+    ws = slip_speed(BrakeConfig().slip_speed, T_b, plant.time_step(), float(axial))
+    expected = np.zeros(plant.num_velocities())
+    expected[j.velocity_start()] = pad_torque(1.0, speeds[0], T_b, ws)
+    assert np.array_equal(force, expected)
 
 
 @pytest.fixture(scope="module")

@@ -60,7 +60,7 @@ of this analysis: the controller is fed the true state.  Saturations are inactiv
 equilibrium and are not modelled.
 
 Motor
-    The motor model of the scenario (``control.motor.make_motor``) differentiated at zero
+    The motor model of the scenario (``station.drive.motor_law``) differentiated at zero
     command and zero wheel speed: delivered torque = Dc command + Dw wheel speed.  cube1d
     (voltage motor, compensated driver): Dc = 1, Dw = 0 (the driver cancels the back-EMF;
     the viscous friction is the plant's joint damping).  cubli_eth and cubli_usp (torque
@@ -605,27 +605,26 @@ def _motor_map(s: Scenario, spec, pivot: str, mcube, coulomb: str, notes: List[s
     if not s.motor:
         notes.append("motor: false, the command drives the plant's actuation directly")
         return np.eye(nu, nw), np.eye(nw), np.zeros((nw, nw)), {"model": "none"}
-    from ..station.drive import actuation_map, make_motor
+    from ..station.drive import actuation_map, motor_diagram, motor_law
 
     b = DiagramBuilder()
     cube = add_cube_plant(b, spec, PlantConfig.of(pivot, time_step=0.0,
                                                  joint_damping=s.plant.joint_damping))
-    motor = make_motor(b, cube, connect=False)
-    system = motor.system
-    if system.num_continuous_states() or system.num_discrete_state_groups():
+    law = motor_law(cube)
+    if law.has_current_state:
         raise AnalysisError(f"robot {spec.name!r}: a motor model with internal states "
                             "(inductance) is not supported by the closed-loop analysis")
-    ad = system.ToAutoDiffXd()
+    ad = motor_diagram(law, nw).ToAutoDiffXd()
     ctx = ad.CreateDefaultContext()
     seed = InitializeAutoDiff(np.zeros(2 * nw)).reshape(-1)
     ad.GetInputPort("command").FixValue(ctx, seed[:nw])
     ad.GetInputPort("wheel_speed").FixValue(ctx, seed[nw:])
     J = ExtractGradient(ad.GetOutputPort("torque").Eval(ctx))
     Dc, Dw = J[:, :nw], J[:, nw:]
-    info = {"model": motor.model, "driver": motor.driver,
+    info = {"model": law.model, "driver": law.driver,
             "torque_per_command": np.diag(Dc).tolist(),
             "torque_per_wheel_speed": np.diag(Dw).tolist()}
-    fm = motor.friction_model
+    fm = law.friction
     if fm.coulomb > 0:
         slope = fm.coulomb / fm.speed_band
         info["coulomb_band_slope"] = slope

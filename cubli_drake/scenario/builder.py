@@ -196,7 +196,8 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     estimated = not isinstance(s.estimator, kinds.TrueState)
     commands_brakes = any(x is not None for x in (s.jump, s.catch, s.brake_test))
     station = make_station(spec, StationConfig(
-        plant=s.plant, motor=s.motor and has_controller, imus=estimated, imu_noise=s.sensors.noise,
+        plant=s.plant, motor=s.motor and has_controller, motor_current="motor_current" in logs,
+        imus=estimated, imu_noise=s.sensors.noise,
         imu_config=s.sensors.imu,
         encoders=estimated, brakes=commands_brakes, brake=s.brake, disturbances=list(s.disturbances),
         hold=HandHold(until=s.initial.hold_until), rocking=s.rocking, initial_state=x0,

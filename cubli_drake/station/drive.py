@@ -54,9 +54,28 @@ tau_f(w) = sign(w) (tau_c + b_w |w| + c_d w^2), from the motor torque, with two 
   monotone when h tau_c / (w_s I_w) < 1; cubli_usp at h = 1 ms: 0.20.  ``make_motor``
   refuses a band that breaks it.
 
-Every block is a Drake C++ primitive (Gain, Adder, Saturation, MatrixGain, LinearSystem,
-PassThrough) or a SymbolicVectorSystem (the friction), inside a named Diagram: nothing
-runs in Python per step, and the whole motor converts to AutoDiffXd for Linearize.
+The law is written once (``MotorLaw.signals``, ``WheelFrictionModel.torque``), generic
+over the scalar: evaluated on numpy arrays it is the reference (``MotorLaw.evaluate``),
+evaluated on ``pydrake.symbolic`` variables it is the expressions of the Drake systems.
+In a station (``make_motor``) the whole drive is two C++ systems: a ``Multiplexer``
+(``DriveInputs``: the command, the plant state, and whatever else a drive system reads,
+e.g. the brakes' engaged flags) and one ``SymbolicVectorSystem`` computing every wheel's
+torque from it; the motor's other signals (``motor_torque``, ``friction``, ``current``,
+``voltage``) are one more SymbolicVectorSystem each, added only when asked for
+(``signals=``).  Nothing runs in Python per step, and the systems convert to AutoDiffXd
+for Linearize.  ``build_voltage_motor`` and ``build_torque_motor`` give the same law as a
+Diagram of its own, with ``command`` and ``wheel_speed`` inputs and every signal as an
+output, for tests and analysis.
+
+Bit for bit the same arithmetic as the Drake primitives the drive was built from before
+(Gain, Adder, Saturation, LinearSystem): the constants are the same doubles (R_m / K_t,
+1 / R_m, ...), each product and sum is the same operation, and every saturation is a
+min(max(x, lo), hi) (with +-inf where there is no limit, an exact identity that also
+keeps Drake's symbolic simplifier from folding K_t into 1 / R_m).  Drake evaluates a
+sum of more than two terms in its own order of terms (kind, then variable id); the only
+such sum here, motor torque - Coulomb/drag friction - viscous friction, comes out in the
+order the Adders had.  tests/test_motor.py checks both against the primitives, bit for
+bit.
 
 Known approximation: the plant's URDF effort limit (cube1d 0.946 N m, cubli_usp 0.5 N m)
 clamps the sum motor torque - friction, so a full-torque command against the wheel's
@@ -73,20 +92,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from pydrake.symbolic import MakeVectorVariable, tanh
+from pydrake import symbolic
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import (
-    Adder,
-    Gain,
-    LinearSystem,
-    MatrixGain,
-    PassThrough,
-    Saturation,
-    SymbolicVectorSystem,
-)
+from pydrake.systems.primitives import MatrixGain, Multiplexer, SymbolicVectorSystem
 
 from ..model.plant import mass_properties
 from ..model.robot import MotorSpec, WheelFriction
@@ -192,12 +203,9 @@ class VoltageMotorConstants:
     def steady_torque(self, voltage, speed):
         """Motor torque K_t i [N m] at armature voltage v and wheel speed w, L_a di/dt = 0.
 
-        v is clipped at the supply and i at max_current, as the Drake system does.
-        """
-        v = np.clip(voltage, -self.supply_voltage, self.supply_voltage)
-        i = (v - self.back_emf_constant * np.asarray(speed, float)) / self.resistance
-        i = np.clip(i, -self.max_current, self.max_current)
-        return self.torque_constant * i
+        v is clipped at the supply and i at max_current, as the Drake system does
+        (``MotorLaw`` with the driver "voltage")."""
+        return MotorLaw("voltage", self, driver="voltage").evaluate(voltage, speed)["motor_torque"]
 
 
 def voltage_constants(motor: MotorSpec, back_emf: str = "si",
@@ -266,6 +274,41 @@ def _validate_motor_spec(motor: MotorSpec, where: str) -> None:
 
 
 @dataclass(frozen=True)
+class ScalarOps:
+    """The functions besides + - * / that the motor law uses, for one kind of scalar:
+    ``tanh``, ``square`` and ``clamp(x, lo, hi) = min(max(x, lo), hi)``.
+
+    On numpy arrays (``NUMPY``) tanh and square are the C library's ``tanh`` and
+    ``pow(x, 2)``, what Drake's symbolic evaluation calls: numpy's own ``np.tanh`` differs
+    from it in the last bit for about one argument in ten, and ``x * x`` from
+    ``pow(x, 2)`` for about one in 1e3.  So the numpy law gives the Drake systems'
+    doubles exactly."""
+
+    tanh: Callable
+    square: Callable
+    clamp: Callable
+
+
+def _elementwise(f):
+    def g(x, *args):
+        if isinstance(x, np.ndarray):
+            return np.array([f(v, *args) for v in x.ravel()], dtype=object).reshape(x.shape)
+        return f(x, *args)
+    return g
+
+
+def _libm(f):
+    return np.vectorize(f, otypes=[float])
+
+
+NUMPY = ScalarOps(_libm(math.tanh), _libm(lambda x: math.pow(x, 2.0)),
+                  np.clip)  # np.clip is minimum(maximum(x, lo), hi)
+SYMBOLIC = ScalarOps(_elementwise(symbolic.tanh),
+                     _elementwise(lambda x: x * x),  # Drake makes it pow(x, 2)
+                     _elementwise(lambda x, lo, hi: symbolic.min(symbolic.max(x, lo), hi)))
+
+
+@dataclass(frozen=True)
 class WheelFrictionModel:
     """Paper 003 eq. (76) with a smooth Coulomb term (module docstring).
 
@@ -296,61 +339,270 @@ class WheelFrictionModel:
         b = self.viscous if self.include_viscous else 0.0
         return self.coulomb == 0.0 and self.drag == 0.0 and b == 0.0
 
-    def torque(self, speed):
-        """tau_f [N m] at wheel speed(s) w [rad/s], numpy; what the Drake system computes."""
-        w = np.asarray(speed, float)
-        f = np.tanh(w / self.speed_band) * (self.coulomb + self.drag * w * w)
+    def torque(self, speed, ops: ScalarOps = NUMPY):
+        """tau_f [N m] at wheel speed(s) w [rad/s]: on numpy arrays (the default ``ops``),
+        or on symbolic variables (``ops=SYMBOLIC``), the Drake systems' expression."""
+        if ops is NUMPY:
+            speed = np.asarray(speed, float)
+        f = ops.tanh(speed / self.speed_band) * (self.coulomb + self.drag * ops.square(speed))
         if self.include_viscous:
-            f = f + self.viscous * w
+            f = f + self.viscous * speed
         return f
 
-    def _expressions(self, w):
-        out = []
-        for wi in w:
-            e = tanh(wi / self.speed_band) * (self.coulomb + self.drag * wi * wi)
-            if self.include_viscous:
-                e = e + self.viscous * wi
-            out.append(e)
+
+@dataclass(frozen=True)
+class MotorLaw:
+    """One robot's motor law, for identical motors on each wheel: the model (``voltage``
+    or ``torque``), its constants, the driver (voltage model) and the wheel friction.
+    ``motor_law(cube)`` builds it from a plant's robot spec and validates it; the Drake
+    systems (``make_motor``, ``build_voltage_motor``, ``build_torque_motor``) evaluate
+    ``signals`` on symbolic variables, ``evaluate`` on numpy arrays."""
+
+    model: str
+    constants: object  # VoltageMotorConstants | TorqueMotorConstants
+    friction: WheelFrictionModel = WheelFrictionModel()
+    driver: Optional[str] = None  # voltage model: compensated | pwm | voltage
+    include_inductance: bool = False  # voltage model: the armature current is a state
+    time_step: float = 0.0  # of that state: > 0 discrete (exact ZOH), 0 continuous
+
+    def validate(self, where: str = "motor") -> None:
+        _choice(where, "motor.model", self.model, MOTOR_MODELS)
+        self.constants.validate(where)
+        self.friction.validate(where)
+        _check(where, "time_step", self.time_step)
+        if self.model == "voltage":
+            _choice(where, "driver", self.driver, DRIVERS)
+
+    @property
+    def has_current_state(self) -> bool:
+        """Whether the armature current is a state (voltage model with inductance)."""
+        return (self.model == "voltage" and self.include_inductance
+                and self.constants.inductance > 0.0)
+
+    @property
+    def signal_names(self) -> List[str]:
+        """The signals ``signals`` returns, in this order."""
+        if self.model == "voltage":
+            return ["torque", "motor_torque", "friction", "current", "voltage"]
+        names = ["torque", "motor_torque", "friction"]
+        return names + (["current"] if self.constants.torque_constant > 0.0 else [])
+
+    def supply_voltage(self, command, speed, ops: ScalarOps = NUMPY):
+        """The armature voltage [V]: the driver's, clipped at +-supply_voltage."""
+        c = self.constants
+        if self.driver == "voltage":
+            v = command
+        else:
+            v = (c.resistance / c.torque_constant) * command  # R_m / K_t [V / N m]
+            if self.driver == "compensated":
+                v = v + c.back_emf_constant * speed
+        return ops.clamp(v, -c.supply_voltage, c.supply_voltage)
+
+    def armature_drive(self, voltage, speed):
+        """v - K_e w [V], what drives the current through R_m (and L_a)."""
+        return voltage + (-self.constants.back_emf_constant) * speed
+
+    def current_rate(self, current, drive):
+        """The armature current's next value (discrete state) or its derivative
+        (continuous) [A or A/s], from ``drive`` = v - K_e w."""
+        c = self.constants
+        tau_e = c.electrical_time_constant
+        if self.time_step > 0.0:  # exact zero-order-hold discretisation
+            a = math.exp(-self.time_step / tau_e)
+            return a * current + ((1.0 - a) / c.resistance) * drive
+        return (-1.0 / tau_e) * current + (1.0 / c.inductance) * drive
+
+    def signals(self, command, speed, ops: ScalarOps = NUMPY, current=None) -> Dict[str, object]:
+        """Every signal of the law at ``command`` (N m; V for driver "voltage") and wheel
+        ``speed`` [rad/s, relative to the body]: ``torque`` (onto the wheel joint: motor
+        torque - friction), ``motor_torque`` (K_t i, or the limited command), ``friction``
+        (tau_f), ``current`` [A] and ``voltage`` [V, voltage model].  ``current``: the
+        armature current state where it is one (``has_current_state``); else the steady
+        current (L_a di/dt = 0)."""
+        c = self.constants
+        f = self.friction.torque(speed, ops)
+        if self.model == "voltage":
+            v = self.supply_voltage(command, speed, ops)
+            i = (1.0 / c.resistance) * self.armature_drive(v, speed) if current is None else current
+            i = ops.clamp(i, -c.max_current, c.max_current)
+            tm = c.torque_constant * i
+            out = {"motor_torque": tm, "current": i, "voltage": v}
+        else:
+            tm = ops.clamp(command, -c.max_torque, c.max_torque)
+            out = {"motor_torque": tm}
+            if c.torque_constant > 0.0:
+                out["current"] = (1.0 / c.torque_constant) * tm
+        out["friction"] = f
+        out["torque"] = tm - f
         return out
+
+    def evaluate(self, command, speed) -> Dict[str, np.ndarray]:
+        """``signals`` on numpy arrays, the armature current steady."""
+        return self.signals(np.asarray(command, float), np.asarray(speed, float))
+
+
+def motor_law(cube, *, model: Optional[str] = None, driver: str = "compensated",
+              back_emf: str = "si", include_viscous: Optional[bool] = None,
+              coulomb_speed_band: float = DEFAULT_COULOMB_SPEED_BAND,
+              include_inductance: bool = False, where: Optional[str] = None) -> MotorLaw:
+    """The motor law of a plant's robot (``cube.robot``), validated: the spec's motor
+    model unless ``model`` is given; driver and back_emf apply to the voltage model
+    (module docstring, KE_RESOLUTION); include_viscous: whether the motor applies the
+    wheel's viscous friction, default only when the plant does not
+    (``not cube.config.joint_damping``)."""
+    spec = cube.robot
+    where = where or f"robot {spec.name!r} motor"
+    model = spec.motor.model if model is None else model
+    _choice(where, "motor.model", model, MOTOR_MODELS)
+    if include_viscous is None:
+        include_viscous = not cube.config.joint_damping
+    friction = WheelFrictionModel(spec.wheel_friction.coulomb, spec.wheel_friction.viscous,
+                                  spec.wheel_friction.drag, bool(include_viscous),
+                                  coulomb_speed_band)
+    friction.validate(where)
+    _check_coulomb_band(cube, friction, where)
+    if model == "voltage":
+        _choice(where, "driver", driver, DRIVERS)
+        law = MotorLaw("voltage", voltage_constants(spec.motor, back_emf, where), friction,
+                       driver, include_inductance, cube.plant.time_step())
+    else:
+        law = MotorLaw("torque", torque_constants(spec.motor, where), friction)
+    law.validate(where)
+    return law
 
 
 # ----------------------------------------------------------------------------- systems
 
 
-def _named(builder: DiagramBuilder, system, name: str):
-    system = builder.AddSystem(system)
-    system.set_name(name)
-    return system
+class SignalMux:
+    """One ``Multiplexer`` of named parts and the symbolic variables of its output, for
+    SymbolicVectorSystems that read any of the parts (``add_map``): several maps then
+    share one multiplexer.  The variables are created in the multiplexer's order (Drake
+    evaluates a product of two variables in the order of their ids)."""
+
+    def __init__(self, builder: DiagramBuilder, parts: Sequence[Tuple[str, int]], name: str):
+        self._index = {part: k for k, (part, _) in enumerate(parts)}
+        if len(self._index) != len(parts) or any(size < 1 for _, size in parts):
+            raise MotorConfigError(f"{name}: parts must have distinct names and sizes >= 1, "
+                                   f"got {list(parts)}")
+        self.name = name
+        self.variables = {part: symbolic.MakeVectorVariable(size, part) for part, size in parts}
+        self.mux = builder.AddSystem(Multiplexer([size for _, size in parts]))
+        self.mux.set_name(name)
+
+    def input_port(self, part: str):
+        """The multiplexer's input for ``part``."""
+        if part not in self._index:
+            raise MotorConfigError(f"{self.name}: no part {part!r}; parts: {list(self._index)}")
+        return self.mux.get_input_port(self._index[part])
+
+    @property
+    def vector(self) -> np.ndarray:
+        """Every variable, in the multiplexer's order."""
+        return np.concatenate([self.variables[p] for p in self._index])
+
+    def add_map(self, builder: DiagramBuilder, name: str, outputs, state=(), dynamics=(),
+                time_period: float = 0.0, continuous: bool = False):
+        """A SymbolicVectorSystem y = f(parts) (``symbolic_system``) reading the multiplexer."""
+        system = builder.AddSystem(symbolic_system(self.vector, outputs, state, dynamics,
+                                                   time_period, continuous))
+        system.set_name(name)
+        builder.Connect(self.mux.get_output_port(), system.get_input_port())
+        return system
 
 
-def _add_friction(builder, n, friction: Optional[WheelFrictionModel], speed_port,
-                  torque_port):
-    """Adds tau = motor torque - tau_f(w); exports "friction".  Returns the torque port."""
-    if friction is None or friction.is_zero:
-        zero = _named(builder, Gain(0.0, n), "wheel_friction")
-        builder.Connect(speed_port, zero.get_input_port())
-        builder.ExportOutput(zero.get_output_port(), "friction")
-        return torque_port
-    friction.validate()
-    w = MakeVectorVariable(n, "w")
-    f = _named(builder, SymbolicVectorSystem(input=w, output=friction._expressions(w)),
-               "wheel_friction")
-    builder.Connect(speed_port, f.get_input_port())
-    builder.ExportOutput(f.get_output_port(), "friction")
-    negate = _named(builder, Gain(-1.0, n), "friction_negate")
-    builder.Connect(f.get_output_port(), negate.get_input_port())
-    total = _named(builder, Adder(2, n), "net_wheel_torque")
-    builder.Connect(torque_port, total.get_input_port(0))
-    builder.Connect(negate.get_output_port(), total.get_input_port(1))
-    return total.get_output_port()
+class DriveInputs(SignalMux):
+    """The drive's multiplexer: ``command`` (when ``num_commands`` > 0), the ``extra``
+    parts (e.g. the brakes' engaged flags) and ``plant_state``, connected here to the
+    plant's state output."""
+
+    def __init__(self, builder: DiagramBuilder, cube, num_commands: int,
+                 extra: Sequence[Tuple[str, int]] = (), name: str = "drive_inputs"):
+        plant = cube.plant
+        nx = plant.num_positions() + plant.num_velocities()
+        parts = ([("command", num_commands)] if num_commands > 0 else []) + list(extra) \
+            + [("plant_state", nx)]
+        super().__init__(builder, parts, name)
+        self.cube = cube
+        builder.Connect(plant.get_state_output_port(), self.input_port("plant_state"))
+
+    def state_velocity(self, joint):
+        """The plant state's variable of ``joint``'s (first) velocity."""
+        nq = self.cube.plant.num_positions()
+        return self.variables["plant_state"][nq + joint.velocity_start()]
+
+    def wheel_speeds(self) -> np.ndarray:
+        """The variables of the wheel speeds (relative to the body), wheel_joints order."""
+        return np.array([self.state_velocity(j) for j in self.cube.wheel_joints])
 
 
-def _saturation(builder, n, limit: float, name: str, port):
-    if not math.isfinite(limit):
-        return port
-    sat = _named(builder, Saturation(-limit * np.ones(n), limit * np.ones(n)), name)
-    builder.Connect(port, sat.get_input_port())
-    return sat.get_output_port()
+def symbolic_system(inputs, outputs, state=(), dynamics=(), time_period: float = 0.0,
+                    continuous: bool = False) -> SymbolicVectorSystem:
+    """A C++ map from symbolic expressions.  A stateless SymbolicVectorSystem aborts a
+    diagram with continuous state (Drake asks it for time derivatives it has not got):
+    with ``continuous`` (the plant is) and no state, it carries one dummy continuous
+    state whose derivative is zero."""
+    state, dynamics = list(state), list(dynamics)
+    if not state and continuous:
+        d = symbolic.Variable("dummy")
+        state, dynamics, time_period = [d], [0.0 * d], 0.0
+    if state:
+        return SymbolicVectorSystem(state=state, input=inputs, dynamics=dynamics,
+                                    output=outputs, time_period=time_period)
+    return SymbolicVectorSystem(input=inputs, output=outputs)
+
+
+def _law_systems(builder: DiagramBuilder, law: MotorLaw, inputs: SignalMux, command, speed,
+                 signals: Sequence[str], name: str, continuous: bool) -> Dict[str, object]:
+    """One SymbolicVectorSystem per signal of ``law`` on the multiplexer's variables
+    (``command`` and ``speed`` among them): ``name`` for the torque, ``{name}_{signal}``
+    for the others.  Returns {signal: system}."""
+    with np.errstate(invalid="ignore"):  # Drake's NaN-boxed expressions raise the flag
+        return _law_systems_unguarded(builder, law, inputs, command, speed, signals, name,
+                                      continuous)
+
+
+def _law_systems_unguarded(builder, law, inputs, command, speed, signals, name, continuous):
+    current = state = dynamics = ()
+    period = 0.0
+    if law.has_current_state:  # each system carries its own copy of the current
+        current = symbolic.MakeVectorVariable(len(command), "armature_current")
+        state = list(current)
+        drive = law.armature_drive(law.supply_voltage(command, speed, SYMBOLIC), speed)
+        dynamics = list(law.current_rate(current, drive))
+        period = law.time_step
+    values = law.signals(command, speed, SYMBOLIC, current=current if state else None)
+    systems = {}
+    for signal in signals:
+        if signal not in values:
+            raise MotorConfigError(f"motor '{name}': no signal {signal!r} in the {law.model} "
+                                   f"model; it has {', '.join(law.signal_names)}")
+        out = list(values[signal])
+        system_name = name if signal == "torque" else f"{name}_{signal}"
+        systems[signal] = inputs.add_map(builder, system_name, out, state, dynamics, period,
+                                         continuous)
+    return systems
+
+
+def _standalone(law: MotorLaw, num_wheels, name: str) -> Diagram:
+    """The law as a Diagram of its own: inputs ``command`` and ``wheel_speed`` (n each),
+    every signal an output."""
+    where = f"motor '{name}'"
+    n = int(num_wheels)
+    if n < 1:
+        raise MotorConfigError(f"{where}: num_wheels must be >= 1, got {num_wheels!r}")
+    law.validate(where)
+    b = DiagramBuilder()
+    bus = SignalMux(b, [("command", n), ("wheel_speed", n)], "inputs")
+    b.ExportInput(bus.input_port("command"), "command")
+    b.ExportInput(bus.input_port("wheel_speed"), "wheel_speed")
+    command, speed = bus.variables["command"], bus.variables["wheel_speed"]
+    systems = _law_systems(b, law, bus, command, speed, law.signal_names, "law", False)
+    for signal, system in systems.items():
+        b.ExportOutput(system.get_output_port(), signal)
+    diagram = b.Build()
+    diagram.set_name(name)
+    return diagram
 
 
 def build_voltage_motor(
@@ -363,7 +615,8 @@ def build_voltage_motor(
     time_step: float = 0.0,
     name: str = "voltage_motor",
 ) -> Diagram:
-    """Driver + armature circuit + friction for ``num_wheels`` identical motors.
+    """Driver + armature circuit + friction for ``num_wheels`` identical motors, as a
+    Diagram of its own.
 
     Inputs: ``command`` (n; N m, or V with driver="voltage"), ``wheel_speed`` (n, rad/s,
     relative to the body).  Outputs: ``torque`` (n, N m, onto the wheel joints),
@@ -374,67 +627,9 @@ def build_voltage_motor(
     where = f"motor '{name}'"
     constants.validate(where)
     _choice(where, "driver", driver, DRIVERS)
-    n = int(num_wheels)
-    if n < 1:
-        raise MotorConfigError(f"{where}: num_wheels must be >= 1, got {num_wheels!r}")
-    _check(where, "time_step", time_step)
-    K_t, R, K_e, V = (constants.torque_constant, constants.resistance,
-                      constants.back_emf_constant, constants.supply_voltage)
-
-    b = DiagramBuilder()
-    cmd = _named(b, PassThrough(n), "command")
-    speed = _named(b, PassThrough(n), "wheel_speed")
-    b.ExportInput(cmd.get_input_port(), "command")
-    b.ExportInput(speed.get_input_port(), "wheel_speed")
-
-    # Driver: the armature voltage it asks for.
-    if driver == "voltage":
-        v_raw = cmd.get_output_port()
-    else:
-        to_volts = _named(b, Gain(R / K_t, n), "driver_gain")  # R_m / K_t [V / N m]
-        b.Connect(cmd.get_output_port(), to_volts.get_input_port())
-        v_raw = to_volts.get_output_port()
-        if driver == "compensated":
-            emf_ff = _named(b, Gain(K_e, n), "back_emf_compensation")
-            b.Connect(speed.get_output_port(), emf_ff.get_input_port())
-            v_sum = _named(b, Adder(2, n), "driver_voltage")
-            b.Connect(v_raw, v_sum.get_input_port(0))
-            b.Connect(emf_ff.get_output_port(), v_sum.get_input_port(1))
-            v_raw = v_sum.get_output_port()
-    supply = _named(b, Saturation(-V * np.ones(n), V * np.ones(n)), "supply_saturation")
-    b.Connect(v_raw, supply.get_input_port())
-    b.ExportOutput(supply.get_output_port(), "voltage")
-
-    # Armature: v - K_e w across R_m (and L_a).
-    emf = _named(b, Gain(-K_e, n), "back_emf")
-    b.Connect(speed.get_output_port(), emf.get_input_port())
-    drive = _named(b, Adder(2, n), "armature_voltage")
-    b.Connect(supply.get_output_port(), drive.get_input_port(0))
-    b.Connect(emf.get_output_port(), drive.get_input_port(1))
-    eye = np.eye(n)
-    if include_inductance and constants.inductance > 0.0:
-        tau_e = constants.electrical_time_constant
-        if time_step > 0.0:  # exact zero-order-hold discretisation
-            a = math.exp(-time_step / tau_e)
-            armature = LinearSystem(a * eye, (1.0 - a) / R * eye, eye, 0 * eye, time_step)
-        else:
-            armature = LinearSystem(-eye / tau_e, eye / constants.inductance, eye, 0 * eye)
-    else:
-        armature = Gain(1.0 / R, n)
-    armature = _named(b, armature, "armature")
-    b.Connect(drive.get_output_port(), armature.get_input_port())
-    current = _saturation(b, n, constants.max_current, "current_limit",
-                          armature.get_output_port())
-    b.ExportOutput(current, "current")
-    kt = _named(b, Gain(K_t, n), "torque_constant")
-    b.Connect(current, kt.get_input_port())
-    b.ExportOutput(kt.get_output_port(), "motor_torque")
-
-    torque = _add_friction(b, n, friction, speed.get_output_port(), kt.get_output_port())
-    b.ExportOutput(torque, "torque")
-    diagram = b.Build()
-    diagram.set_name(name)
-    return diagram
+    law = MotorLaw("voltage", constants, friction or WheelFrictionModel(), driver,
+                   include_inductance, time_step)
+    return _standalone(law, num_wheels, name)
 
 
 def build_torque_motor(
@@ -444,34 +639,22 @@ def build_torque_motor(
     friction: Optional[WheelFrictionModel] = None,
     name: str = "torque_motor",
 ) -> Diagram:
-    """A current-controlled driver + friction for ``num_wheels`` identical motors.
+    """A current-controlled driver + friction for ``num_wheels`` identical motors, as a
+    Diagram of its own.
 
     Inputs: ``command`` (n, N m), ``wheel_speed`` (n, rad/s relative to the body).
     Outputs: ``torque`` (n, N m), ``motor_torque`` (the saturated command), ``friction``,
     and ``current`` (motor_torque / K_t [A]) when K_t is known.
     """
-    where = f"motor '{name}'"
-    constants.validate(where)
-    n = int(num_wheels)
-    if n < 1:
-        raise MotorConfigError(f"{where}: num_wheels must be >= 1, got {num_wheels!r}")
-    b = DiagramBuilder()
-    cmd = _named(b, PassThrough(n), "command")
-    speed = _named(b, PassThrough(n), "wheel_speed")
-    b.ExportInput(cmd.get_input_port(), "command")
-    b.ExportInput(speed.get_input_port(), "wheel_speed")
-    motor_torque = _saturation(b, n, constants.max_torque, "torque_limit",
-                               cmd.get_output_port())
-    b.ExportOutput(motor_torque, "motor_torque")
-    if constants.torque_constant > 0.0:
-        amps = _named(b, Gain(1.0 / constants.torque_constant, n), "current")
-        b.Connect(motor_torque, amps.get_input_port())
-        b.ExportOutput(amps.get_output_port(), "current")
-    torque = _add_friction(b, n, friction, speed.get_output_port(), motor_torque)
-    b.ExportOutput(torque, "torque")
-    diagram = b.Build()
-    diagram.set_name(name)
-    return diagram
+    constants.validate(f"motor '{name}'")
+    law = MotorLaw("torque", constants, friction or WheelFrictionModel())
+    return _standalone(law, num_wheels, name)
+
+
+def motor_diagram(law: MotorLaw, num_wheels: int, name: str = "motor") -> Diagram:
+    """``law`` as a Diagram of its own (``build_voltage_motor``, ``build_torque_motor``):
+    what the analysis differentiates."""
+    return _standalone(law, num_wheels, name)
 
 
 # ----------------------------------------------------------------------------- factory
@@ -479,20 +662,50 @@ def build_torque_motor(
 
 @dataclass
 class MotorHandles:
-    """What ``make_motor`` added.  Ports are the motor diagram's own."""
+    """What ``make_motor`` added."""
 
-    system: Diagram
+    system: object  # the SymbolicVectorSystem of the wheel torques
     command: object  # InputPort, n; connect the controller here (N m; V for driver "voltage")
-    torque: object  # OutputPort, n, N m; already connected to the plant's actuation
-    motor_torque: object  # OutputPort, n, N m; K_t i (before friction)
-    friction: object  # OutputPort, n, N m; the friction tau_f subtracted
-    current: Optional[object]  # OutputPort, n, A (None: torque model without K_t)
-    voltage: Optional[object]  # OutputPort, n, V (voltage model only)
-    wheel_speed: object  # OutputPort of the selector: wheel speeds relative to the body
-    model: str
-    driver: Optional[str]
-    constants: object  # VoltageMotorConstants | TorqueMotorConstants
-    friction_model: WheelFrictionModel
+    torque: object  # OutputPort, n, N m, wheel_joints order; drives the plant's actuation
+    inputs: DriveInputs  # the multiplexer the drive's systems read
+    law: MotorLaw
+    signals: Dict[str, object]  # the extra signals asked for: OutputPorts by name
+
+    @property
+    def model(self) -> str:
+        return self.law.model
+
+    @property
+    def driver(self) -> Optional[str]:
+        return self.law.driver
+
+    @property
+    def constants(self):
+        return self.law.constants
+
+    @property
+    def friction_model(self) -> WheelFrictionModel:
+        return self.law.friction
+
+    @property
+    def motor_torque(self):
+        """OutputPort, n, N m; K_t i (before friction), if asked for (else None)."""
+        return self.signals.get("motor_torque")
+
+    @property
+    def friction(self):
+        """OutputPort, n, N m; the friction tau_f subtracted, if asked for."""
+        return self.signals.get("friction")
+
+    @property
+    def current(self):
+        """OutputPort, n, A, if asked for (and the model knows it)."""
+        return self.signals.get("current")
+
+    @property
+    def voltage(self):
+        """OutputPort, n, V (voltage model), if asked for."""
+        return self.signals.get("voltage")
 
 
 def make_motor(
@@ -506,72 +719,48 @@ def make_motor(
     include_viscous: Optional[bool] = None,
     coulomb_speed_band: float = DEFAULT_COULOMB_SPEED_BAND,
     include_inductance: bool = False,
+    signals: Sequence[str] = (),
+    inputs: Optional[DriveInputs] = None,
     connect: bool = True,
 ) -> MotorHandles:
     """Add the robot's motor model to ``builder`` and drive the plant's actuation with it.
 
-    model: ``voltage`` or ``torque``; default the spec's motor.model.  driver and back_emf
-    apply to the voltage model (module docstring, KE_RESOLUTION).  include_viscous:
-    whether the motor applies the wheel's viscous friction; default: only when the plant
-    does not (``not cube.config.joint_damping``).  connect=False leaves the plant's
-    actuation input for the caller (e.g. to add a brake torque first).
+    Two systems: a ``DriveInputs`` multiplexer ([command; plant state]; pass ``inputs``
+    to share one that has a ``command`` part with other drive systems) and the
+    SymbolicVectorSystem ``name`` of the wheel torques (``motor_law`` for the options).
+    ``signals``: more of the law's outputs to compute ("motor_torque", "friction",
+    "current", "voltage"), one SymbolicVectorSystem each.  connect=False leaves the
+    plant's actuation input for the caller.  Where the plant's actuators are not in
+    wheel order (no shipped robot), a MatrixGain maps the torques to the actuation.
     """
     spec = cube.robot
     where = f"robot {spec.name!r} motor '{name}'"
-    model = spec.motor.model if model is None else model
-    _choice(where, "motor.model", model, MOTOR_MODELS)
     n = len(cube.wheel_joints)
     if n == 0:
         raise MotorConfigError(f"{where}: the plant has no wheel joints (weld_wheels=True?)")
-    if include_viscous is None:
-        include_viscous = not cube.config.joint_damping
-    friction = WheelFrictionModel(spec.wheel_friction.coulomb, spec.wheel_friction.viscous,
-                                  spec.wheel_friction.drag, bool(include_viscous),
-                                  coulomb_speed_band)
-    friction.validate(where)
-    _check_coulomb_band(cube, friction, where)
-
-    if model == "voltage":
-        constants = voltage_constants(spec.motor, back_emf, where)
-        system = build_voltage_motor(
-            constants, n, driver=driver, friction=friction,
-            include_inductance=include_inductance, time_step=cube.plant.time_step(),
-            name=name)
-    else:
-        constants = torque_constants(spec.motor, where)
-        system = build_torque_motor(constants, n, friction=friction, name=name)
-        driver = None
-    builder.AddSystem(system)
-
+    law = motor_law(cube, model=model, driver=driver, back_emf=back_emf,
+                    include_viscous=include_viscous, coulomb_speed_band=coulomb_speed_band,
+                    include_inductance=include_inductance, where=where)
+    if inputs is None:
+        inputs = DriveInputs(builder, cube, n, name=f"{name}_inputs")
+    if "command" not in inputs.variables or len(inputs.variables["command"]) != n:
+        raise MotorConfigError(f"{where}: inputs {inputs.name!r} need a command part of {n}")
     plant = cube.plant
-    nq, nv = plant.num_positions(), plant.num_velocities()
-    select = np.zeros((n, nq + nv))
-    for i, joint in enumerate(cube.wheel_joints):
-        select[i, nq + joint.velocity_start()] = 1.0
-    selector = _named(builder, MatrixGain(select), f"{name}_wheel_speed_selector")
-    builder.Connect(plant.get_state_output_port(), selector.get_input_port())
-    builder.Connect(selector.get_output_port(), system.GetInputPort("wheel_speed"))
-
+    continuous = plant.time_step() == 0.0
+    wanted = ["torque"] + [s for s in signals if s != "torque"]
+    systems = _law_systems(builder, law, inputs, inputs.variables["command"],
+                           inputs.wheel_speeds(), wanted, name, continuous)
+    torque = systems["torque"].get_output_port()
     if connect:
-        builder.Connect(_to_actuation(builder, cube, name, system.GetOutputPort("torque")),
+        builder.Connect(_to_actuation(builder, cube, name, torque),
                         plant.get_actuation_input_port())
-
-    def port(p):
-        return system.GetOutputPort(p) if system.HasOutputPort(p) else None
-
     return MotorHandles(
-        system=system,
-        command=system.GetInputPort("command"),
-        torque=system.GetOutputPort("torque"),
-        motor_torque=system.GetOutputPort("motor_torque"),
-        friction=system.GetOutputPort("friction"),
-        current=port("current"),
-        voltage=port("voltage"),
-        wheel_speed=selector.get_output_port(),
-        model=model,
-        driver=driver,
-        constants=constants,
-        friction_model=friction,
+        system=systems["torque"],
+        command=inputs.input_port("command"),
+        torque=torque,
+        inputs=inputs,
+        law=law,
+        signals={s: systems[s].get_output_port() for s in wanted if s != "torque"},
     )
 
 
@@ -589,7 +778,8 @@ def _to_actuation(builder, cube, name, torque_port):
     P = actuation_map(cube)
     if P.shape[0] == P.shape[1] and np.array_equal(P, np.eye(P.shape[0])):
         return torque_port
-    mapper = _named(builder, MatrixGain(P), f"{name}_actuation_map")
+    mapper = builder.AddSystem(MatrixGain(P))
+    mapper.set_name(f"{name}_actuation_map")
     builder.Connect(torque_port, mapper.get_input_port())
     return mapper.get_output_port()
 

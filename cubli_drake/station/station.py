@@ -12,16 +12,20 @@ inputs
     ``brake_command`` (one per brake in the spec; > 0.5 engages), when there are brakes.
 outputs
     ``plant_state`` ([q; v]); ``wheel_torque`` (n, the torque on the wheel joints);
-    ``motor_current`` (n, A, where the motor model knows it); ``brake_engaged`` (per
-    brake); for each IMU ``<name>.accel``, ``<name>.gyro`` (its samples, sensor frame)
-    and ``<name>.bias`` (its true biases); ``imus.accel`` and ``imus.gyro`` (all IMUs
-    stacked); ``encoder.angle``, ``encoder.speed``; ``query_object`` (SceneGraph's, for
-    visualizers).
+    ``motor_current`` (n, A, with ``StationConfig.motor_current``, where the motor model
+    knows it); ``brake_engaged`` (per brake); for each IMU ``<name>.accel``,
+    ``<name>.gyro`` (its samples, sensor frame) and ``<name>.bias`` (its true biases);
+    ``imus.accel`` and ``imus.gyro`` (all IMUs stacked); ``encoder.angle``,
+    ``encoder.speed``; ``query_object`` (SceneGraph's, for visualizers).
 
 The sensor error laws and the brake servos run as laws (``cubli_drake.laws``) on the
 station's own board, or one LeafSystem each (``form="laws"``).  Every force on the
-plant is Drake C++ (no Python runs at every plant step): the pads' torque, the
-disturbance windows and the hand.  Build it with ``make_station(spec, config)``.
+plant is Drake C++ (no Python runs at every plant step): the drive, the disturbance
+windows and the hand.  The drive is one Multiplexer (``drive.DriveInputs``: the torque
+command, the brakes' engaged flags, the plant state) read by one SymbolicVectorSystem
+for the motors' torques (onto the actuation) and, with brakes, one for the pads' torque
+(onto the applied generalized forces: a pad is not the motor, its torque must not pass
+the actuation's effort limits).  Build it with ``make_station(spec, config)``.
 """
 
 import dataclasses
@@ -34,9 +38,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
-    MatrixGain,
     Multiplexer,
-    SymbolicVectorSystem,
     TrajectoryAffineSystem,
     TrajectorySource,
 )
@@ -48,7 +50,7 @@ from ..laws.imu import ImuConfig, ImuErrors
 from ..model.plant import CubePlant, PlantConfig, add_cube_plant, mass_properties
 from ..model.robot import RobotSpec
 from ..systems.wiring import Wiring, build_wiring
-from .drive import make_motor
+from .drive import DriveInputs, make_motor, motor_law
 from .sensors import add_ideal_imu, add_wheel_state_selector
 
 DISTURBANCE_TARGETS = ("body", "motors")
@@ -137,6 +139,7 @@ class StationConfig:
 
     plant: PlantConfig = field(default_factory=PlantConfig)
     motor: bool = True  # the motor and driver model (else the command is the actuation)
+    motor_current: bool = False  # export motor_current (one more SymbolicVectorSystem)
     imus: bool = True  # the spec's IMUs with their error laws
     imu_noise: bool = True  # the IMUs' errors (imu_config's), or ideal sampled sensors
     imu_config: Optional[ImuConfig] = None  # the errors of every IMU; None: MPU-6050's
@@ -176,22 +179,6 @@ class Station:
     @property
     def num_brakes(self) -> int:
         return len(self.brake_joints)
-
-
-def _nonlinear(builder, name: str, inputs, outputs, continuous: bool):
-    """A C++ map y = f(u) from symbolic expressions.  A stateless SymbolicVectorSystem
-    aborts a diagram with continuous state (Drake asks it for time derivatives it has not
-    got); on a continuous plant it carries one dummy state whose derivative is zero."""
-    from pydrake.symbolic import Variable
-
-    if continuous:
-        d = Variable(f"{name}_dummy")
-        system = SymbolicVectorSystem(state=[d], input=inputs, dynamics=[0.0 * d], output=outputs)
-    else:
-        system = SymbolicVectorSystem(input=inputs, output=outputs)
-    system = builder.AddSystem(system)
-    system.set_name(name)
-    return system
 
 
 def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
@@ -366,19 +353,26 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
 
     ports = build_wiring(b, wiring, sources, form=form, prefix=f"{name}_")
 
+    # The drive: one multiplexer for the motor law and the pads.
+    motor_on = bool(config.motor and n)
+    drive = None
+    if motor_on or brakes:
+        extra = [("brake_engaged", len(brakes))] if brakes else []
+        drive = DriveInputs(b, cube, n if motor_on else 0, extra, name="drive_inputs")
     if brakes:
-        forces.append(_pad_torque_system(b, station, ports["brake.engaged"], continuous))
+        forces.append(_pad_torque_system(b, station, drive, continuous))
+        b.Connect(ports["brake.engaged"], drive.input_port("brake_engaged"))
         b.ExportOutput(ports["brake.engaged"], "brake_engaged")
 
-    # The drive: motor and driver, or the command straight to the actuation.
-    cmd_in = None
-    if config.motor and n:
-        motor = make_motor(b, cube)
-        cmd_in = motor.command
+    # The motors and drivers, or the command straight to the actuation.
+    if motor_on:
+        knows_current = "current" in motor_law(cube).signal_names
+        motor = make_motor(b, cube, inputs=drive,
+                           signals=["current"] if config.motor_current and knows_current else [])
         b.ExportOutput(motor.torque, "wheel_torque")
         if motor.current is not None:
             b.ExportOutput(motor.current, "motor_current")
-        b.ExportInput(cmd_in, "wheel_torque_command")
+        b.ExportInput(motor.command, "wheel_torque_command")
     else:
         from pydrake.systems.primitives import PassThrough
 
@@ -441,29 +435,18 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
     return station
 
 
-def _pad_torque_system(b, station: Station, engaged_port, continuous: bool):
+def _pad_torque_system(b, station: Station, drive: DriveInputs, continuous: bool):
     """The pads' torque on their wheels as plant generalized forces (nv), from the
-    engaged flags and the plant state: the modelled friction or the ideal lock
-    (``cubli_drake.laws.brake``)."""
-    from pydrake.symbolic import Variable, tanh
+    engaged flags and the wheel speeds of the drive's multiplexer: the modelled friction
+    or the ideal lock (``cubli_drake.laws.brake``).  Returns its output port."""
+    from pydrake.symbolic import tanh
 
     cube, cfg = station.cube, station.config.brake
     plant, spec = cube.plant, cube.robot
-    nq, nv = plant.num_positions(), plant.num_velocities()
-    nb = len(spec.brakes)
+    nv = plant.num_velocities()
     joints = [plant.GetJointByName(bs.wheel_joint, cube.model) for bs in spec.brakes]  # all of them
-    pick = np.zeros((nb, nq + nv))
-    for i, j in enumerate(joints):
-        pick[i, nq + j.velocity_start()] = 1.0
-    speed = b.AddSystem(MatrixGain(pick))
-    speed.set_name("brake_wheel_speed")
-    b.Connect(plant.get_state_output_port(), speed.get_input_port())
-    mux = b.AddSystem(Multiplexer([nb, nb]))
-    mux.set_name("brake_inputs")
-    b.Connect(engaged_port, mux.get_input_port(0))
-    b.Connect(speed.get_output_port(), mux.get_input_port(1))
-    on = [Variable(f"engaged_{i}") for i in range(nb)]
-    w = [Variable(f"w_{i}") for i in range(nb)]
+    on = drive.variables["brake_engaged"]
+    w = [drive.state_velocity(j) for j in joints]
     out = [0.0 * on[0]] * nv
     axial = mass_properties(spec).wheel_axial
     gains = []
@@ -479,6 +462,4 @@ def _pad_torque_system(b, station: Station, engaged_port, continuous: bool):
             out[j.velocity_start()] = pad_torque(on[i], w[i], T_b, ws, tanh)
     if gains:
         station.lock_gain = gains
-    friction = _nonlinear(b, "brake_friction", on + w, out, continuous)
-    b.Connect(mux.get_output_port(), friction.get_input_port())
-    return friction.get_output_port()
+    return drive.add_map(b, "brake_friction", out, continuous=continuous).get_output_port()
