@@ -52,3 +52,38 @@ def test_screenshot_of_the_recording_shows_the_cube(recording, tmp_path):
     centre = img[h // 4: 3 * h // 4, w // 4: 3 * w // 4]
     orange = (centre[..., 0] > 0.6) & (centre[..., 1] < 0.5) & (centre[..., 2] < 0.4)
     assert orange.sum() > 300, f"only {orange.sum()} orange pixels: no wheel on screen"
+
+
+def test_a_scene_graph_only_with_a_visualizer_or_contact():
+    """The hinge scenario's station has no SceneGraph (its query_object refuses with the
+    option's name) unless built with a Meshcat; the free pivot's always has one; an
+    explicit plant.scene_graph: false refuses the Meshcat."""
+    from pydrake.geometry import MeshcatVisualizer
+
+    from cubli_drake.scenario.builder import build
+    from cubli_drake.scenario.schema import ScenarioError, apply_overrides
+    from cubli_drake.station.station import StationError
+
+    def names(sd):
+        return [s.get_name() for s in sd.station.diagram.GetSystems()]
+
+    s = load_scenario(diagrams_dir() / "cube1d_edge_lqr.yaml")
+    plain = build(s)
+    assert "scene_graph" not in names(plain) and not plain.cube.has_scene_graph
+    assert not plain.station.HasOutputPort("query_object")
+    with pytest.raises(StationError, match=r"query_object: .*plant.scene_graph None on pivot 'hinge'"):
+        plain.station.GetOutputPort("query_object")
+    meshcat = start_meshcat()
+    drawn = build(s, meshcat=meshcat)
+    assert "scene_graph" in names(drawn) and drawn.station.HasOutputPort("query_object")
+    assert any(isinstance(x, MeshcatVisualizer) for x in drawn.diagram.GetSystems())
+    assert s.plant.scene_graph is None  # the scenario itself is left as it was
+    # YAML's off (a boolean), as a user would write it
+    off = apply_overrides(load_scenario(diagrams_dir() / "cube1d_edge_lqr.yaml"), ["plant.scene_graph=off"])
+    assert "scene_graph" not in names(build(off))
+    with pytest.raises(ScenarioError, match=r"meshcat: plant.scene_graph: False, but a visualizer"):
+        build(off, meshcat=meshcat)
+    free = build(load_scenario(diagrams_dir() / "cubli_eth_jump.yaml"))
+    assert "scene_graph" in names(free)
+    with pytest.raises(ScenarioError, match=r"plant.scene_graph=maybe.*scene_graph"):
+        apply_overrides(load_scenario(diagrams_dir() / "cube1d_edge_lqr.yaml"), ["plant.scene_graph=maybe"])

@@ -120,3 +120,82 @@ def test_plant_config_embeds_drakes_multibody_config():
     _, cube = build_cube_diagram(load_robot("cubli_usp"), config)
     assert cube.plant.time_step() == 2e-3
     assert cube.config is config
+
+
+# ----------------------------------------------------------------- geometry (SceneGraph)
+
+
+@pytest.mark.parametrize("pivot, scene_graph, has", [
+    ("hinge", None, False), ("ball", None, False), ("free", None, True),
+    ("hinge", True, True), ("ball", True, True), ("free", True, True),
+    ("hinge", False, False), ("ball", False, False),
+])
+def test_a_scene_graph_only_where_the_run_needs_one(pivot, scene_graph, has):
+    """By default (None, auto) only the free pivot, whose contact needs it, has a
+    SceneGraph; without one the plant's scene_graph handle names the option."""
+    diagram, cube = build_cube_diagram(load_robot("cubli_usp"),
+                                       PlantConfig(pivot=pivot, scene_graph=scene_graph))
+    names = [s.get_name() for s in diagram.GetSystems()]
+    assert cube.has_scene_graph == has
+    assert ("scene_graph" in names) == has and "plant" in names
+    assert len(names) == (2 if has else 1)
+    if not has:
+        with pytest.raises(PlantConfigError, match=rf"scene_graph: {scene_graph} on pivot '{pivot}'"):
+            cube.scene_graph  # noqa: B018
+    else:
+        assert cube.scene_graph.get_name() == "scene_graph"
+
+
+def test_scene_graph_option_errors_name_the_field_and_value():
+    with pytest.raises(PlantConfigError, match=r"scene_graph: 'sometimes' is not true, false or null"):
+        PlantConfig(scene_graph="sometimes").validate()
+    with pytest.raises(PlantConfigError, match=r"scene_graph: False on pivot 'free'.*contact"):
+        build_cube_diagram(load_robot("cube1d"), PlantConfig(pivot="free", scene_graph=False))
+    with pytest.raises(PlantConfigError, match=r"scene_graph: False, but a visualizer needs"):
+        PlantConfig(scene_graph=False).for_visualizer()
+    assert PlantConfig(pivot="hinge").for_visualizer().uses_scene_graph
+    assert not PlantConfig(pivot="hinge").uses_scene_graph
+    assert PlantConfig(pivot="free").uses_scene_graph
+
+
+@pytest.mark.parametrize("robot, pivot", [("cube1d", "hinge"), ("cubli_usp", "ball")])
+def test_the_physics_is_the_same_without_the_scene_graph(robot, pivot):
+    """A hinge (lying on its joint limit, then rocking) or a ball plant runs bit for bit
+    the same trajectory with and without a SceneGraph."""
+    def trajectory(scene_graph):
+        spec = load_robot(robot)
+        diagram, cube = build_cube_diagram(spec, PlantConfig(pivot=pivot, scene_graph=scene_graph))
+        sim = Simulator(diagram)
+        ctx = sim.get_mutable_context()
+        diagram.get_input_port(0).FixValue(ctx, np.full(cube.plant.num_actuators(), 0.3))
+        pc = cube.plant.GetMyMutableContextFromRoot(ctx)
+        set_equilibrium(cube, pc, "lying" if pivot == "hinge" else "corner")
+        if pivot == "ball":
+            cube.pivot_joint.set_angular_velocity(pc, [0.2, -0.1, 0.05])
+        out = []
+        for k in range(1, 31):
+            sim.AdvanceTo(0.01 * k)
+            out.append(cube.plant.GetPositionsAndVelocities(pc).copy())
+        return np.array(out)
+
+    a, b = trajectory(None), trajectory(True)
+    assert np.array_equal(a, b)
+    assert np.ptp(a[:, -1]) > 1.0  # the wheels did spin up
+
+
+def test_support_points_are_the_urdfs_with_or_without_geometry():
+    from cubli_drake.model.plant import support_points
+
+    spec = load_robot("cubli_eth")
+    _, hinge = build_cube_diagram(spec, PlantConfig(pivot="hinge"))
+    _, free = build_cube_diagram(spec, PlantConfig(pivot="free"))
+    a, b = support_points(hinge), support_points(free)
+    assert not hinge.has_scene_graph and len(a) == 8
+    # the free plant's own SceneGraph holds the same spheres
+    inspector = free.scene_graph.model_inspector()
+    frame = free.plant.GetBodyFrameIdOrThrow(free.body.index())
+    from pydrake.geometry import Role
+    mine = sorted(tuple(inspector.GetPoseInFrame(g).translation()) for g in
+                  inspector.GetGeometries(frame, Role.kProximity))
+    assert sorted(tuple(s.p_B) for s in a) == mine
+    assert [(tuple(s.p_B), s.radius) for s in a] == [(tuple(s.p_B), s.radius) for s in b]

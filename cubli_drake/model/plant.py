@@ -1,4 +1,4 @@
-"""MultibodyPlant and SceneGraph for a cube robot in one of three pivot modes.
+"""MultibodyPlant (and SceneGraph where needed) for a cube robot in one of three pivot modes.
 
 - ``hinge``: the edge along the body x axis through the pivot corner O turns on an axle
   fixed in the world (paper 000's rig).  The floor is the joint's limit at the two lying
@@ -10,6 +10,17 @@
   z = 0) with friction.  The cube can lie on a face, rock on an edge, balance on a corner
   and fly: the hybrid contact case.
 
+Geometry (``PlantConfig.scene_graph``): only the free pivot touches anything (its contact
+with the ground); on the hinge and the ball the collision spheres never touch, yet a
+SceneGraph would update their poses and query them at every plant step.  So by default
+(``None``, auto) the plant gets a SceneGraph on the free pivot only, and a visualizer
+that needs one asks for it (``PlantConfig.for_visualizer``, which
+``scenario.builder.build`` applies when given a Meshcat); ``true`` forces one, ``false``
+refuses one (not on the free pivot).  A boolean, not "on"/"off" strings: YAML reads
+those as booleans.  Without a SceneGraph the physics is the same to the bit (nothing
+else reads geometry); ``support_points`` reads the collision geometry from the robot's
+URDF either way.
+
 Usage::
 
     builder = DiagramBuilder()
@@ -19,6 +30,7 @@ Usage::
 
 
 import copy
+import dataclasses
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -38,6 +50,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
+    ApplyMultibodyPlantConfig,
     CoulombFriction,
     MultibodyPlant,
     MultibodyPlantConfig,
@@ -102,6 +115,10 @@ class PlantConfig:
     # it so that the weight sinks about that much [m].
     autodiff_safe_contact: bool = True
     gravity: float = GRAVITY
+    # A SceneGraph with the robot's geometry: None = auto (the free pivot, whose contact
+    # needs it, or a visualizer: ``for_visualizer``), True = always, False = never
+    # (module docstring).
+    scene_graph: Optional[bool] = None
 
     @staticmethod
     def of(pivot: str = "hinge", time_step: float = 1e-3, use_sampled_output_ports: bool = True,
@@ -116,6 +133,20 @@ class PlantConfig:
     def time_step(self) -> float:
         """multibody.time_step [s]; 0 is a continuous plant."""
         return self.multibody.time_step
+
+    @property
+    def uses_scene_graph(self) -> bool:
+        """Whether ``add_cube_plant`` gives the plant a SceneGraph: ``scene_graph`` True,
+        or None (auto) on the free pivot (contact)."""
+        return self.scene_graph is True or (self.scene_graph is None and self.pivot == "free")
+
+    def for_visualizer(self) -> "PlantConfig":
+        """This config with the SceneGraph a visualizer needs (auto becomes True)."""
+        if self.scene_graph is False:
+            raise PlantConfigError(
+                "scene_graph: False, but a visualizer needs the plant's geometry (a "
+                "SceneGraph for its query_object); leave it null (auto) or set it true")
+        return dataclasses.replace(self, scene_graph=True)
 
     def validate(self) -> None:
         if self.pivot not in PIVOTS:
@@ -144,6 +175,13 @@ class PlantConfig:
             raise PlantConfigError(f"point_stiffness: {self.point_stiffness!r} must be > 0")
         if not (np.isfinite(self.gravity) and self.gravity >= 0.0):
             raise PlantConfigError(f"gravity: {self.gravity!r} must be >= 0")
+        if self.scene_graph not in (None, True, False):
+            raise PlantConfigError(
+                f"scene_graph: {self.scene_graph!r} is not true, false or null (auto)")
+        if self.scene_graph is False and self.pivot == "free":
+            raise PlantConfigError(
+                "scene_graph: False on pivot 'free': the free pivot's contact with the "
+                "ground needs the SceneGraph; leave it null (auto) or set it true")
 
 
 @dataclass
@@ -159,7 +197,7 @@ class CubePlant:
     """The plant of one cube robot, with handles to the parts that the rest of the code uses."""
 
     plant: MultibodyPlant
-    scene_graph: SceneGraph
+    _scene_graph: Optional[SceneGraph]  # None without geometry (``scene_graph``)
     robot: RobotSpec
     config: PlantConfig
     model: object  # ModelInstanceIndex
@@ -174,6 +212,21 @@ class CubePlant:
     def is_discrete(self) -> bool:
         return self.plant.time_step() > 0
 
+    @property
+    def has_scene_graph(self) -> bool:
+        """Whether the plant has a SceneGraph (``PlantConfig.scene_graph``)."""
+        return self._scene_graph is not None
+
+    @property
+    def scene_graph(self) -> SceneGraph:
+        """The plant's SceneGraph; an error naming ``plant.scene_graph`` if it has none."""
+        if self._scene_graph is None:
+            raise PlantConfigError(
+                f"scene_graph: {self.config.scene_graph!r} on pivot {self.config.pivot!r}: "
+                "this plant has no SceneGraph (no query_object, no geometry poses); set "
+                "plant.scene_graph: true, or pass a visualizer to the builder")
+        return self._scene_graph
+
     def wheel_speed_indices(self) -> List[int]:
         """Indices of the wheel speeds in the plant's velocity vector."""
         return [j.velocity_start() for j in self.wheel_joints]
@@ -187,7 +240,8 @@ def add_cube_plant(
     spec: RobotSpec,
     config: PlantConfig | None = None,
 ) -> CubePlant:
-    """Add the robot's MultibodyPlant and SceneGraph to ``builder``, finalized."""
+    """Add the robot's MultibodyPlant (named "plant") to ``builder``, finalized, and a
+    SceneGraph ("scene_graph") where ``config.uses_scene_graph``."""
     if not isinstance(spec, RobotSpec):
         raise TypeError(f"add_cube_plant: spec must be a RobotSpec (load_robot), got {spec!r}")
     config = config or PlantConfig()
@@ -195,17 +249,25 @@ def add_cube_plant(
     mb = copy.copy(config.multibody)
     if mb.time_step == 0.0:
         mb.discrete_contact_approximation = ""
+    scene_graph = None
     try:
-        plant, scene_graph = AddMultibodyPlant(mb, builder)
+        if config.uses_scene_graph:
+            plant, scene_graph = AddMultibodyPlant(mb, builder)
+        else:  # what AddMultibodyPlant does, without the SceneGraph
+            plant = MultibodyPlant(mb.time_step)
+            ApplyMultibodyPlantConfig(mb, plant)
+            plant.set_name("plant")
+            plant = builder.AddSystem(plant)
     except Exception as e:  # drake names the bad option in its message
         raise PlantConfigError(f"plant.multibody {mb}: {e}") from None
-    sg_config = SceneGraphConfig()
-    if config.time_step == 0.0 and config.autodiff_safe_contact:
-        sg_config.default_proximity_properties.hunt_crossley_dissipation = None
-        sg_config.default_proximity_properties.point_stiffness = None
-    else:
-        sg_config.default_proximity_properties.point_stiffness = config.point_stiffness
-    scene_graph.set_config(sg_config)
+    if scene_graph is not None:
+        sg_config = SceneGraphConfig()
+        if config.time_step == 0.0 and config.autodiff_safe_contact:
+            sg_config.default_proximity_properties.hunt_crossley_dissipation = None
+            sg_config.default_proximity_properties.point_stiffness = None
+        else:
+            sg_config.default_proximity_properties.point_stiffness = config.point_stiffness
+        scene_graph.set_config(sg_config)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.gravity])
 
     model = _parse_robot(plant, spec, config.weld_wheels)
@@ -227,13 +289,15 @@ def add_cube_plant(
         )
     else:
         _add_ground(plant, config)
-    _register_ground_visual(plant)
+    if scene_graph is not None:
+        _register_ground_visual(plant)
     plant.Finalize()
     return cube
 
 
 def build_cube_diagram(spec: RobotSpec, config: PlantConfig | None = None):
-    """A diagram of just the plant and scene graph, its actuation port exported.
+    """A diagram of just the plant (and its scene graph, if any), its actuation port
+    exported.
 
     Returns ``(diagram, cube)``; for analysis and for tests.
     """
@@ -404,23 +468,38 @@ def _register_ground_visual(plant: MultibodyPlant) -> None:
 # ------------------------------------------------------------------------- equilibria
 
 
-def support_points(cube: CubePlant) -> List[SupportPoint]:
-    """The body's collision spheres (centre, radius) and box corners, in the body frame."""
-    inspector = cube.scene_graph.model_inspector()
-    frame_id = cube.plant.GetBodyFrameIdOrThrow(cube.body.index())
+@lru_cache(maxsize=None)
+def _support_points_cached(urdf: str, urdf_text: str, body_name: str) -> Tuple[tuple, ...]:
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+    spec = RobotSpec(urdf=urdf, body=body_name, wheel_joints=[])
+    spec.spec_path = str(Path(urdf).parent / "spec.yaml")
+    model = _parse_robot(plant, spec, weld_wheels=False)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    frame_id = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(body_name, model).index())
     points = []
     for gid in inspector.GetGeometries(frame_id, Role.kProximity):
         shape = inspector.GetShape(gid)
         X_BG = inspector.GetPoseInFrame(gid)
         if isinstance(shape, Sphere):
-            points.append(SupportPoint(X_BG.translation().copy(), shape.radius()))
+            points.append((tuple(X_BG.translation()), shape.radius()))
         elif isinstance(shape, Box):
             h = np.array([shape.width(), shape.depth(), shape.height()]) / 2
             for sx in (-1, 1):
                 for sy in (-1, 1):
                     for sz in (-1, 1):
-                        points.append(SupportPoint(X_BG.multiply(h * [sx, sy, sz]), 0.0))
-    return points
+                        points.append((tuple(X_BG.multiply(h * [sx, sy, sz])), 0.0))
+    return tuple(points)
+
+
+def support_points(cube: CubePlant) -> List[SupportPoint]:
+    """The body's collision spheres (centre, radius) and box corners, in the body frame:
+    the robot's URDF as Drake reads it (a SceneGraph of its own, cached on the URDF's
+    path and text), so the same whether or not the plant has one."""
+    path = cube.robot.urdf_path
+    return [SupportPoint(np.array(p), r)
+            for p, r in _support_points_cached(str(path), path.read_text(), cube.robot.body)]
 
 
 def nearest_support(cube: CubePlant, p_B: np.ndarray) -> SupportPoint:

@@ -41,6 +41,7 @@ from ..laws.supervisor import CatchSupervisor, JumpSupervisor
 from ..model import physics
 from ..model.plant import (
     CubePlant,
+    PlantConfigError,
     build_cube_diagram,
     edge_axle_frame,
     equilibrium_pose,
@@ -184,9 +185,17 @@ def _brake_indices(spec: RobotSpec, indices: Sequence[int], where: str) -> List[
 def build(s: Scenario, meshcat=None, form: str = "board",
           logs: Sequence[str] = DEFAULT_LOGS) -> ScenarioDiagram:
     """The scenario's whole diagram (module docstring).  ``logs``: the signals logged at
-    ``log_period`` (those the scenario has, of ``DEFAULT_LOGS`` and ``OPTIONAL_LOGS``)."""
+    ``log_period`` (those the scenario has, of ``DEFAULT_LOGS`` and ``OPTIONAL_LOGS``).
+    ``meshcat``: a Meshcat to draw the run in; the plant then has its geometry (a
+    SceneGraph, ``PlantConfig.for_visualizer``), which ``plant.scene_graph: false`` refuses."""
     s.validate()
     where = s.source or s.name or "scenario"
+    plant_config = s.plant
+    if meshcat is not None:
+        try:
+            plant_config = s.plant.for_visualizer()
+        except PlantConfigError as e:
+            raise ScenarioError(f"{where}: meshcat: plant.{e}") from None
     spec = resolve_robot(s)
     _, scratch = build_cube_diagram(spec, s.plant)
     x0 = initial_plant_state(scratch, s)
@@ -196,7 +205,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     estimated = not isinstance(s.estimator, kinds.TrueState)
     commands_brakes = any(x is not None for x in (s.jump, s.catch, s.brake_test))
     station = make_station(spec, StationConfig(
-        plant=s.plant, motor=s.motor and has_controller, motor_current="motor_current" in logs,
+        plant=plant_config, motor=s.motor and has_controller, motor_current="motor_current" in logs,
         imus=estimated, imu_noise=s.sensors.noise,
         imu_config=s.sensors.imu,
         encoders=estimated, brakes=commands_brakes, brake=s.brake, disturbances=list(s.disturbances),

@@ -1,10 +1,11 @@
 """The station: the robot's hardware as one Diagram with named ports.
 
 In the manner of the manipulation course's ``MakeHardwareStation``: everything that is
-the robot and its world (the MultibodyPlant and SceneGraph, the motors and drivers, the
-brake pads, the IMUs and encoders with their error models, the disturbances and the hand
-that holds it at the start) is inside; estimators, controllers and supervisors connect
-outside, to its ports:
+the robot and its world (the MultibodyPlant, with a SceneGraph where the run needs one
+(``PlantConfig.scene_graph``), the motors and drivers, the brake pads, the IMUs and
+encoders with their error models, the disturbances and the hand that holds it at the
+start) is inside; estimators, controllers and supervisors connect outside, to its
+ports:
 
 inputs
     ``wheel_torque_command`` (n) [N m]: to the motor drivers (the plant's actuation
@@ -16,7 +17,8 @@ outputs
     knows it); ``brake_engaged`` (per brake); for each IMU ``<name>.accel``,
     ``<name>.gyro`` (its samples, sensor frame) and ``<name>.bias`` (its true biases);
     ``imus.accel`` and ``imus.gyro`` (all IMUs stacked); ``encoder.angle``,
-    ``encoder.speed``; ``query_object`` (SceneGraph's, for visualizers).
+    ``encoder.speed``; ``query_object`` (SceneGraph's, for visualizers; only where the
+    plant has geometry, ``PlantConfig.scene_graph``).
 
 The sensor error laws and the brake servos run as laws (``cubli_drake.laws``) on the
 station's own board, or one LeafSystem each (``form="laws"``).  Every force on the
@@ -171,6 +173,11 @@ class Station:
         return self.diagram.GetInputPort(name)
 
     def GetOutputPort(self, name):
+        if name == "query_object" and not self.cube.has_scene_graph:
+            raise StationError(
+                f"query_object: the station's plant has no SceneGraph (plant.scene_graph "
+                f"{self.cube.config.scene_graph!r} on pivot {self.cube.config.pivot!r}); set "
+                "plant.scene_graph: true, or build the scenario with a visualizer")
         return self.diagram.GetOutputPort(name)
 
     def HasOutputPort(self, name) -> bool:
@@ -409,7 +416,8 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
 
     # Outputs.
     b.ExportOutput(plant.get_state_output_port(), "plant_state")
-    b.ExportOutput(cube.scene_graph.get_query_output_port(), "query_object")
+    if cube.has_scene_graph:
+        b.ExportOutput(cube.scene_graph.get_query_output_port(), "query_object")
     for imu_name, (law_name, i) in imu_outputs.items():
         for kind in ("accel", "gyro", "bias"):
             b.ExportOutput(ports[f"{law_name}.{kind}_{i}"], f"{imu_name}.{kind}")
