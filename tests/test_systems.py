@@ -59,6 +59,79 @@ def test_the_board_diagram_has_one_python_system_per_rate():
     assert python_systems(laws) == [1] * n_laws and n_laws == 8
 
 
+def _shipped_laws():
+    """(scenario, law) for every law that a shipped scenario runs, station laws too."""
+    out = []
+    for name in SHIPPED:
+        sd = build(load_scenario(diagrams_dir() / f"{name}.yaml"))
+        for law in list(sd.wiring.laws) + list(sd.station.wiring.laws):
+            out.append((name, law))
+    return out
+
+
+def test_feedthrough_inputs_name_every_input_an_output_reads():
+    """A board latches a feedthrough output that reads no outside input, trusting the
+    law's ``feedthrough_inputs``; so for every law of every shipped scenario, changing
+    the inputs an output does not claim to read leaves that output unchanged, and every
+    non-feedthrough output reads no input at all."""
+    rng = np.random.default_rng(0)
+    checked = 0
+    for name, law in _shipped_laws():
+        x = np.asarray(law.initial_state(), float)
+        u = {p.name: rng.uniform(-1.0, 1.0, p.size) for p in law.inputs}
+        if "plant_state" in u:  # a pose the pivot can hold (a unit quaternion on free)
+            u["plant_state"][:] = 0.0
+            u["plant_state"][0] = 1.0
+        y = law.output(x, u, 0.1)
+        for o, p in enumerate(law.outputs):
+            reads = law.reads(p.name)
+            for other in (q.name for q in law.inputs if q.name not in reads):
+                v = dict(u)
+                v[other] = u[other] + rng.uniform(0.5, 1.5, u[other].size)
+                np.testing.assert_array_equal(law.output(x, v, 0.1)[o], y[o],
+                                              err_msg=f"{name}: {law.name}.{p.name} reads {other}")
+                checked += 1
+    assert checked > 50
+
+
+def test_a_board_latches_what_reads_no_outside_input_and_reading_it_runs_no_law():
+    """On cube1d_jump_balance's firmware board every output is latched: a state output
+    port, which another system reads without a law call; before any tick it holds the
+    law's output at the initial state."""
+    sd = build(load_scenario(diagrams_dir() / "cube1d_jump_balance.yaml"))
+    board = sd.diagram.GetSubsystemByName("board_200hz")
+    calls = []
+    for law in board.laws:
+        law.output = (lambda f, n: lambda x, u, t: calls.append(n) or f(x, u, t))(law.output, law.name)
+    try:
+        ctx = board.CreateDefaultContext()
+        for spec in board.exported:
+            i = [law.name for law in board.laws].index(spec.rpartition(".")[0])
+            law = board.laws[i]
+            o = [p.name for p in law.outputs].index(spec.rpartition(".")[2])
+            assert law.outputs[o].name not in law.time_outputs
+            y = board.GetOutputPort(spec).Eval(ctx)
+            assert calls == [], spec
+            if not law.feedthrough:
+                expected = np.asarray(law.__class__.output(law, law.initial_state(), {}, 0.0)[o], float)
+                np.testing.assert_array_equal(y, expected, err_msg=spec)
+    finally:
+        for law in board.laws:
+            del law.output
+
+
+def test_a_one_law_system_keeps_drakes_plain_semantics():
+    """A LawSystem latches nothing: its ports compute the law's outputs from the context
+    (so setting its state changes them at once) and it has just the law's state."""
+    law = _Add("a")
+    system = LawSystem(law)
+    ctx = system.CreateDefaultContext()
+    assert ctx.num_discrete_state_groups() == 1
+    system.get_input_port(0).FixValue(ctx, [2.0])
+    ctx.SetDiscreteState([5.0])
+    assert system.GetOutputPort("y").Eval(ctx)[0] == 7.0
+
+
 class _Add(Law):
     """y = u + x (feedthrough), x' = y."""
 
