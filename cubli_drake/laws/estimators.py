@@ -45,7 +45,11 @@ STATE_OUTPUTS = ("quaternion", "angular_velocity")
 
 def fusion_step(q, integral, bias, up, omega, kp, ki, T):
     """One Mahony step in plain scalar arithmetic (it runs at 200 Hz per estimator;
-    numpy's per-call overhead on 3-vectors was most of its cost).  Returns (q, integral)."""
+    numpy's per-call overhead on 3-vectors was most of its cost; the entries are taken as
+    Python scalars, the same IEEE arithmetic as numpy's).  The caller checks that ``up``
+    is not zero.  Returns (q, integral)."""
+    q, integral, bias, up, omega = (v.tolist() if isinstance(v, np.ndarray) else v
+                                    for v in (q, integral, bias, up, omega))
     w0, x0, y0, z0 = q
     # estimated up in the body frame: the third row of R_WB
     vx, vy, vz = 2 * (x0 * z0 - w0 * y0), 2 * (y0 * z0 + w0 * x0), 1 - 2 * (x0 * x0 + y0 * y0)
@@ -294,6 +298,7 @@ class TrueState(Law):
         self.pq, self.pv = int(pivot_q), int(pivot_v)
         self.wq, self.wv = list(wheel_q), list(wheel_v)
         self.R_MB = None if R_MB is None else np.asarray(R_MB, float)
+        self._R_MB = None  # R_MB as a Drake RotationMatrix, made at first use
         n = len(self.wq)
         self.inputs = ports(("plant_state", nx))
         self.outputs = ports(("quaternion", 4), ("angular_velocity", 3), ("wheel_angle", n),
@@ -333,16 +338,23 @@ class TrueState(Law):
             q = s[self.pq:self.pq + 4]
             return RotationMatrix_[T](Quaternion_[T](q / scalar.sqrt(q @ q)))
         if self.pivot == "hinge":
+            if T is float:
+                if self._R_MB is None:
+                    self._R_MB = RotationMatrix_[float](self.R_MB)
+                return RotationMatrix_[float].MakeXRotation(s[self.pq]).multiply(self._R_MB)
             return RotationMatrix_[T].MakeXRotation(s[self.pq]).multiply(RotationMatrix_[T](self.R_MB))
         return RollPitchYaw_[T](s[self.pq:self.pq + 3]).ToRotationMatrix()
 
     def output(self, x, u, t):
         s = u["plant_state"]
         R = self.rotation(s)
-        if self.pivot == "hinge":
-            w_W = np.array([s[self.pv], 0.0, 0.0])
+        ad = scalar.is_autodiff(s)
+        if self.pivot == "hinge" and not ad:
+            # R^T [w, 0, 0] as Drake computes it (each entry r_0i w + r_1i 0 + r_2i 0, which
+            # rounds like Drake's fused product), without building R^T.
+            M, w = R.matrix().tolist(), float(s[self.pv])
+            w_B = np.array([M[0][i] * w + M[1][i] * 0.0 + M[2][i] * 0.0 for i in range(3)])
         else:
-            w_W = s[self.pv:self.pv + 3]
-        if scalar.is_autodiff(s):
-            w_W = scalar.to_autodiff(w_W)
-        return R.ToQuaternion().wxyz(), R.inverse().multiply(w_W), s[self.wq], s[self.wv]
+            w_W = np.array([s[self.pv], 0.0, 0.0]) if self.pivot == "hinge" else s[self.pv:self.pv + 3]
+            w_B = R.inverse().multiply(scalar.to_autodiff(w_W) if ad else w_W)
+        return R.ToQuaternion().wxyz(), w_B, s[self.wq], s[self.wv]

@@ -106,7 +106,7 @@ class ParallelPid(ControllerLaw):
 
     def control(self, z, m, t):
         g, T = self.gains, self.period
-        s_t, s_w, prev_t, prev_w, primed = z
+        s_t, s_w, prev_t, prev_w, primed = z.tolist()  # Python scalars: the same arithmetic
         e_t, rate, e_w = m
         primed = scalar.value(primed) != 0.0
         d_t = rate if g.angle_derivative == "rate" else ((e_t - prev_t) / T if primed else 0.0)
@@ -123,7 +123,7 @@ class ParallelPid(ControllerLaw):
     def advance(self, z, m, tau, t):
         e_t, _, e_w = m
         u = tau[self.wheel]
-        s_t, s_w = z[0], z[1]
+        s_t, s_w = z.tolist()[:2]
         saturated = abs(scalar.value(u)) >= self.torque_limit
         # Conditional integration: hold an integrator that would push further into the limit.
         if not (saturated and (scalar.value(e_t) > 0) == (scalar.value(u) > 0) and scalar.value(e_t) != 0):

@@ -97,7 +97,8 @@ def hinge_angle_and_rate(q, omega_B, R_BM):
     # up_M = R_BM^T up_B: only its y and z; the rate is omega's component along M's x.
     uy = R[0][1] * u0 + R[1][1] * u1 + R[2][1] * u2
     uz = R[0][2] * u0 + R[1][2] * u1 + R[2][2] * u2
-    rate = R[0][0] * omega_B[0] + R[1][0] * omega_B[1] + R[2][0] * omega_B[2]
+    w0, w1, w2 = _items(omega_B)
+    rate = R[0][0] * w0 + R[1][0] * w1 + R[2][0] * w2
     return scalar.atan2(uy, uz), rate
 
 
