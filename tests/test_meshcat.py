@@ -36,14 +36,7 @@ def test_meshcat_binds_localhost_and_records(recording):
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed (.ci/run installs it)")
 def test_screenshot_of_the_recording_shows_the_cube(recording, tmp_path):
     _, path, _ = recording
-    shot = tmp_path / "shot.png"
-    subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-         "--enable-unsafe-swiftshader", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run",
-         f"--user-data-dir={tmp_path / 'profile'}", "--window-size=900,700",
-         "--virtual-time-budget=8000", f"--screenshot={shot}", path.as_uri()],
-        check=True, capture_output=True, timeout=120)
+    shot = _screenshot(path, tmp_path)
     import matplotlib.image
 
     img = matplotlib.image.imread(str(shot))[..., :3]
@@ -87,3 +80,34 @@ def test_a_scene_graph_only_with_a_visualizer_or_contact():
     assert "scene_graph" in names(free)
     with pytest.raises(ScenarioError, match=r"plant.scene_graph=maybe.*scene_graph"):
         apply_overrides(load_scenario(diagrams_dir() / "cube1d_edge_lqr.yaml"), ["plant.scene_graph=maybe"])
+
+
+def _screenshot(page, tmp_path, attempts=3, timeout=90):
+    """A headless-Chromium screenshot of ``page``. Chromium now and then hangs (one CI run
+    waited 120 s for a screenshot that takes 5-20 s here); each attempt runs in its
+    own process group, which is killed whole on a timeout, with a fresh profile, and the
+    next attempt starts clean. Fails after ``attempts`` hangs or on any Chromium error."""
+    import os
+    import signal
+
+    for attempt in range(attempts):
+        shot = tmp_path / f"shot{attempt}.png"
+        log = tmp_path / f"chromium{attempt}.log"
+        with open(log, "wb") as out:
+            proc = subprocess.Popen(
+                [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                 "--enable-unsafe-swiftshader", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 f"--user-data-dir={tmp_path / f'profile{attempt}'}", "--window-size=900,700",
+                 "--virtual-time-budget=8000", f"--screenshot={shot}", page.as_uri()],
+                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+            try:
+                rc = proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                continue
+        assert rc == 0 and shot.exists(), f"chromium exit {rc}: {log.read_text()[-2000:]}"
+        return shot
+    pytest.fail(f"chromium hung {attempts} times ({timeout} s each); last log: "
+                f"{log.read_text()[-2000:]}")
