@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: venv test test-fast demo clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip

@@ -65,9 +65,10 @@ def cmd_list(args) -> int:
 
     robots = {rid: load_robot(rid).description for rid in ROBOT_IDS}
     diagrams = diagrams_dir()
-    scenarios = sorted(p.name for p in diagrams.glob("*.yaml")) if diagrams.exists() else []
+    scenarios = sorted(p.stem for p in diagrams.glob("*.yaml")) if diagrams.exists() else []
     if args.json:
-        print(json.dumps({"robots": robots, "pivots": EQUILIBRIA, "scenarios": scenarios}))
+        print(json.dumps({"robots": robots, "pivots": EQUILIBRIA, "scenarios": scenarios,
+                          "scenarios_dir": str(diagrams)}))
         return 0
     print("robots:")
     for rid, text in robots.items():
@@ -75,9 +76,13 @@ def cmd_list(args) -> int:
     print("pivots and their equilibria:")
     for pivot, names in EQUILIBRIA.items():
         print(f"  {pivot:<10} {', '.join(names)}")
-    print("scenarios:" + ("" if scenarios else " (none yet)"))
+    if not scenarios:
+        print(f"scenarios: none in {diagrams}")
+    else:
+        print(f"scenarios (run one by name, e.g. `cubli-drake simulate {scenarios[0]}`; "
+              f"files in {diagrams}):")
     for name in scenarios:
-        print(f"  diagrams/{name}")
+        print(f"  {name}")
     return 0
 
 

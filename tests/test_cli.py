@@ -76,6 +76,11 @@ def test_list_json():
     out = json.loads(run("list", "--json").stdout)
     assert set(out["robots"]) == {"cube1d", "cubli_usp", "cubli_eth"}
     assert out["pivots"]["free"] == ["lying", "edge", "corner"]
+    from pathlib import Path
+
+    # every shipped scenario, by the name simulate takes
+    shipped = sorted(p.stem for p in Path(out["scenarios_dir"]).glob("*.yaml"))
+    assert out["scenarios"] == shipped and "cube1d_jump_balance" in shipped
 
 
 def test_demo_jumps_balances_and_writes_its_files(tmp_path):

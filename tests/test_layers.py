@@ -77,14 +77,3 @@ def test_no_module_imports_another_modules_private_names():
                 if n.startswith("_") and not (n.startswith("__") and n.endswith("__")):
                     found.append(f"{path.relative_to(PACKAGE.parent)}:{line} imports {mod}.{n}")
     assert not found, "\n".join(found)
-
-
-def test_pyproject_lists_every_package_on_disk():
-    """A regular (non-editable) install ships exactly the packages pyproject lists: a new
-    subpackage must be listed, or the install would lack it."""
-    import re
-
-    text = (PACKAGE.parent / "pyproject.toml").read_text()
-    listed = set(re.findall(r'"(cubli_drake[\w.]*)"', text.split("packages = [", 1)[1].split("]", 1)[0]))
-    on_disk = {".".join(p.parent.relative_to(PACKAGE.parent).parts) for p in PACKAGE.rglob("__init__.py")}
-    assert listed - {"cubli_drake.models"} == on_disk

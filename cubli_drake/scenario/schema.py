@@ -335,5 +335,11 @@ def apply_overrides(scenario: Scenario, overrides: Sequence[str]) -> Scenario:
 
 
 def diagrams_dir() -> Path:
-    """The shipped scenario files (the repository's diagrams/)."""
-    return Path(__file__).resolve().parent.parent.parent / "diagrams"
+    """The folder of the shipped scenario files: the repository's ``diagrams/`` in a
+    checkout or an editable install, the data package ``cubli_drake/diagrams`` in a
+    regular install."""
+    package = Path(__file__).resolve().parent.parent  # cubli_drake/
+    checkout = package.parent / "diagrams"
+    if checkout.is_dir() and (package.parent / "urdf" / "package.xml").exists():
+        return checkout
+    return package / "diagrams"
