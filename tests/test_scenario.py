@@ -91,6 +91,28 @@ def test_a_robot_path_is_taken_relative_to_the_scenario_file(tmp_path, monkeypat
         build(load_scenario("myrobot/bad.yaml"))
 
 
+def test_package_uris_and_absolute_paths_reach_the_same_robot(tmp_path):
+    """A scenario's robot and a spec's urdf as package://cubli_drake/... URIs or absolute
+    paths: the same robot, so the same run bit for bit as by id; an unknown package is an
+    error naming the field, the URI and the file."""
+    text = "controller: !Lqr {}\ninitial: {tilt_deg: 3.0}\nduration: 0.3\n"
+    by_id = tmp_path / "by_id.yaml"
+    by_id.write_text("robot: cube1d\n" + text)
+    (tmp_path / "by_uri.yaml").write_text("robot: package://cubli_drake/cube1d.yaml\n" + text)
+    spec = (models_dir() / "cube1d.yaml").read_text()
+    assert "urdf: cube1d.urdf" in spec
+    (tmp_path / "mycube.yaml").write_text(
+        spec.replace("urdf: cube1d.urdf", "urdf: package://cubli_drake/cube1d.urdf"))
+    (tmp_path / "abs.yaml").write_text(f"robot: {tmp_path / 'mycube.yaml'}\n" + text)
+    ref = run(load_scenario(by_id)).summary()["final_tilt_deg"]
+    for name in ("by_uri.yaml", "abs.yaml"):
+        assert run(load_scenario(tmp_path / name)).summary()["final_tilt_deg"] == ref, name
+    (tmp_path / "bad.yaml").write_text("robot: package://nowhere/cube1d.yaml\n" + text)
+    with pytest.raises(RobotSpecError, match=r"robot: 'package://nowhere/cube1d.yaml' \(named in "
+                                             r".*bad.yaml\): unknown package 'nowhere'"):
+        build(load_scenario(tmp_path / "bad.yaml"))
+
+
 def test_the_builder_puts_the_initial_state_in_the_default_context():
     """The plant's default pose is the scenario's initial pose (no step to forget), the
     simulator starts from the whole initial state, and Initialize takes the sensors'

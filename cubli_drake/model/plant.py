@@ -61,7 +61,7 @@ from pydrake.multibody.tree import BallRpyJoint, FixedOffsetFrame, RevoluteJoint
 from pydrake.systems.framework import DiagramBuilder
 
 from . import rotations
-from .robot import RobotSpec
+from .robot import RobotSpec, models_dir
 
 PIVOTS = ("hinge", "ball", "free")
 EQUILIBRIA = {
@@ -313,9 +313,14 @@ def build_cube_diagram(spec: RobotSpec, config: PlantConfig | None = None):
 
 def _parse_robot(plant: MultibodyPlant, spec: RobotSpec, weld_wheels: bool):
     parser = Parser(plant)
-    package_xml = spec.urdf_path.parent / "package.xml"
-    if package_xml.exists() and not parser.package_map().Contains("cubli_drake"):
-        parser.package_map().AddPackageXml(str(package_xml))
+    # package:// URIs in the URDF: a package.xml beside it (a user's own package), and the
+    # shipped models as package cubli_drake.
+    packages = parser.package_map()
+    beside = spec.urdf_path.parent / "package.xml"
+    if beside.exists():
+        packages.AddPackageXml(str(beside))
+    if not packages.Contains("cubli_drake"):
+        packages.AddPackageXml(str(models_dir() / "package.xml"))
     if not weld_wheels:
         (model,) = parser.AddModels(str(spec.urdf_path))
         return model

@@ -130,11 +130,36 @@ class RobotSpec:
 
     @property
     def urdf_path(self) -> Path:
-        return (Path(self.spec_path).parent / self.urdf).resolve()
+        """The URDF: ``urdf`` resolved against the spec's folder (or a package:// URI)."""
+        return resolve_path(self.urdf, self.spec_path or None, "urdf").resolve()
 
     @property
     def num_wheels(self) -> int:
         return len(self.wheel_joints)
+
+
+def resolve_path(value: str, relative_to: "str | Path | None" = None, field: str = "path") -> Path:
+    """A path named inside a file, as Drake's parsers read one: a ``package://PKG/...``
+    URI (the shipped package ``cubli_drake``, whose folder holds the models, or any
+    package Drake's default ``PackageMap`` knows), an absolute path, or a path relative to
+    the folder of ``relative_to`` (the file that names it; without one, the current
+    directory).  Does not check that the file exists; an unknown package is a
+    RobotSpecError naming ``field``, the URI and the file."""
+    if value.startswith("package://"):
+        from pydrake.multibody.parsing import PackageMap
+
+        package, _, rest = value[len("package://"):].partition("/")
+        packages = PackageMap()
+        packages.AddPackageXml(str(models_dir() / "package.xml"))
+        if not packages.Contains(package):
+            where = f" (named in {relative_to})" if relative_to else ""
+            raise RobotSpecError(f"{field}: {value!r}{where}: unknown package {package!r}; "
+                                 f"known: {', '.join(sorted(packages.GetPackageNames()))}")
+        return Path(packages.GetPath(package)) / rest
+    path = Path(value)
+    if relative_to is not None and not path.is_absolute():
+        path = Path(relative_to).parent / path
+    return path
 
 
 def load_robot(robot: "str | Path", relative_to: "str | Path | None" = None) -> RobotSpec:
@@ -160,10 +185,8 @@ def _resolve_spec_path(robot: str, relative_to=None) -> str:
             f"robot: unknown robot id {robot!r}; use one of {', '.join(ROBOT_IDS)} "
             "or a path to a robot spec (.yaml) or URDF (.urdf)"
         )
-    referrer = ""
-    if relative_to is not None and not path.is_absolute():
-        path = Path(relative_to).parent / path
-        referrer = f" (named in {relative_to})"
+    referrer = f" (named in {relative_to})" if relative_to is not None else ""
+    path = resolve_path(robot, relative_to, "robot")
     if not path.exists():
         raise RobotSpecError(f"robot: file {str(path)!r}{referrer} does not exist")
     if path.suffix == ".urdf":
