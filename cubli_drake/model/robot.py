@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Dict, List
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+
+from .yamlfile import load_typed_file
 
 ROBOT_IDS = ("cube1d", "cubli_usp", "cubli_eth")
 
@@ -201,11 +202,7 @@ def _resolve_spec_path(robot: str, relative_to=None) -> str:
 
 @lru_cache(maxsize=None)
 def _load_robot_cached(spec_path: str) -> RobotSpec:
-    text = Path(spec_path).read_text()
-    try:
-        spec = yaml_load_typed(schema=RobotSpec, data=text)
-    except RuntimeError as e:
-        raise RobotSpecError(f"robot spec {spec_path}: {e}") from None
+    spec = load_typed_file(spec_path, RobotSpec, RobotSpecError, "robot spec")
     spec = dataclasses.replace(spec, spec_path=spec_path)
     _validate_spec(spec)
     _validate_urdf(spec)

@@ -149,7 +149,17 @@ def initial_plant_state(cube: CubePlant, s: Scenario) -> np.ndarray:
     w = np.asarray(ini.angular_velocity, float)
     pivot = cube.config.pivot
     if pivot == "hinge":
-        cube.pivot_joint.set_angle(pc, cube.pivot_joint.get_angle(pc) + tilt)
+        angle = cube.pivot_joint.get_angle(pc) + tilt
+        lo, hi = (float(cube.pivot_joint.position_lower_limit()),
+                  float(cube.pivot_joint.position_upper_limit()))
+        if not lo - 1e-9 <= angle <= hi + 1e-9:
+            where = s.source or s.name or "scenario"
+            raise ScenarioError(
+                f"{where}: initial.tilt_deg: {ini.tilt_deg!r} from {ini.equilibrium!r} puts the "
+                f"hinge at {math.degrees(angle):.2f} deg, outside its range "
+                f"[{math.degrees(lo):.2f}, {math.degrees(hi):.2f}] deg (the faces on the floor): "
+                "the cube would start inside the floor")
+        cube.pivot_joint.set_angle(pc, angle)
         cube.pivot_joint.set_angular_rate(pc, float(w[0]))
     elif ini.orientation:
         q = np.asarray(ini.orientation, float)
@@ -228,6 +238,14 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     _, scratch = build_cube_diagram(spec, s.plant)
     x0 = initial_plant_state(scratch, s)
     period = _period(s, spec)
+    h = s.plant.multibody.time_step
+    n = period / h if h > 0 else 1.0
+    if h > 0 and not (n >= 1 - 1e-9 and abs(n - round(n)) <= 1e-6 * n):
+        source = "controller.period" if isinstance(s.controller, kinds.ControllerCommon) \
+            else f"robot {spec.name!r} controller_period"
+        raise ScenarioError(
+            f"{where}: plant.multibody.time_step: {h!r} s must divide the {period!r} s tick "
+            f"({source}): a whole number of plant steps per tick")
     c = s.controller
     has_controller = not isinstance(c, kinds.NoController)
     estimated = not isinstance(s.estimator, kinds.TrueState)

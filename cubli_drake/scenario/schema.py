@@ -34,6 +34,7 @@ from ..laws.imu import ImuConfig
 from ..laws.supervisor import JumpConfig
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from ..model.robot import ROBOT_IDS
+from ..model.yamlfile import load_typed_file
 from ..station.station import DISTURBANCE_TARGETS, Disturbance, HingeRocking
 
 
@@ -183,6 +184,13 @@ def validate(s: Scenario) -> None:
     for key, value in (("duration", s.duration), ("log_period", s.log_period)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ScenarioError(f"{where}: {key}: {value!r} must be a positive number of seconds")
+    if s.log_period > s.duration:
+        raise ScenarioError(f"{where}: log_period: {s.log_period!r} s is longer than the run "
+                            f"(duration {s.duration!r} s): it would log only t = 0")
+    if not (isinstance(s.random_seed, int) and 0 <= s.random_seed < 2 ** 32):
+        raise ScenarioError(f"{where}: random_seed: {s.random_seed!r} must be an integer in "
+                            f"[0, {2 ** 32 - 1}]")
+    _check_finite(where, s)
     c = s.controller
     if not isinstance(c, tuple(kinds.CONTROLLER_KINDS.values())):
         raise ScenarioError(f"{where}: controller: {c!r} is not one of the tags "
@@ -265,16 +273,26 @@ def validate(s: Scenario) -> None:
                 f"got start={d.start!r} duration={d.duration!r} torque={d.torque!r}")
 
 
+def _check_finite(where: str, s: Scenario) -> None:
+    """Every number of the initial state and the disturbances is finite."""
+    ini = s.initial
+    numbers = [("initial.tilt_deg", ini.tilt_deg), ("initial.hold_until", ini.hold_until),
+               ("initial.height", ini.height)]
+    numbers += [(f"initial.{key}[{i}]", v) for key in ("angular_velocity", "wheel_speed", "orientation")
+                for i, v in enumerate(getattr(ini, key))]
+    for i, d in enumerate(s.disturbances):
+        numbers += [(f"disturbances[{i}].start", d.start), (f"disturbances[{i}].duration", d.duration)]
+        numbers += [(f"disturbances[{i}].torque[{j}]", v) for j, v in enumerate(d.torque)]
+    for key, value in numbers:
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            raise ScenarioError(f"{where}: {key}: {value!r} must be a finite number")
+
+
 def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
     """Read and validate a scenario file; ``overrides``: ``key.path=value`` items
     (``apply_overrides``)."""
     path = Path(path)
-    if not path.exists():
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=path.read_text(), defaults=Scenario())
-    except RuntimeError as e:
-        raise ScenarioError(f"{path}: {e}") from None
+    scenario = load_typed_file(path, Scenario, ScenarioError, "scenario file", defaults=Scenario())
     scenario.source = str(path)
     if not scenario.name:
         scenario.name = path.stem

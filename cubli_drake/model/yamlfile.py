@@ -1,0 +1,128 @@
+"""Reading a typed YAML file (a scenario, a robot spec) with errors that name the file, the
+key and the value.
+
+Drake's ``yaml_load_typed`` does the typed reading. This module adds the checks a user
+needs before that: the path is a readable file, the file is not empty, and no key
+appears twice in one mapping (the YAML reader would silently keep the last). When a
+value does not convert, its key is found again by walking the untyped document against
+the schema.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+from typing import List, Optional, Tuple, Type
+
+import yaml
+from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+def duplicate_keys(text: str) -> List[Tuple[int, str]]:
+    """(line, key) of every key that repeats a key of the same mapping, block or flow
+    style (PyYAML, which Drake's YAML support depends on, composes the node tree; a
+    document it cannot compose has none: the typed reader then reports the syntax)."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return []
+    found: List[Tuple[int, str]] = []
+
+    def walk(node):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key, value in node.value:
+                if isinstance(key, yaml.ScalarNode):
+                    if key.value in seen:
+                        found.append((key.start_mark.line + 1, key.value))
+                    seen.add(key.value)
+                walk(value)
+        elif isinstance(node, yaml.SequenceNode):
+            for value in node.value:
+                walk(value)
+
+    if root is not None:
+        walk(root)
+    return found
+
+
+def _hints(cls) -> dict:
+    try:
+        return typing.get_type_hints(cls)
+    except Exception:  # a forward reference the module cannot resolve: no hints
+        return {}
+
+
+def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]]:
+    """(key path, value, expected) of the first value in ``data`` (untyped) that the
+    dataclass ``schema`` cannot take as a number or a bool."""
+    if not (dataclasses.is_dataclass(schema) and isinstance(data, dict)):
+        return None
+    hints = _hints(schema)
+    for key, value in data.items():
+        hint = hints.get(key)
+        if hint is None:
+            continue
+        where = f"{path}{key}"
+        options = typing.get_args(hint) if typing.get_origin(hint) is typing.Union else (hint,)
+        for option in options:
+            if option in (float, int) and isinstance(value, str):
+                try:
+                    float(value)
+                except ValueError:
+                    return where, value, "a number"
+            if option is bool and isinstance(value, str) and value.lower() not in ("true", "false"):
+                return where, value, "true or false"
+            origin = typing.get_origin(option)
+            if origin in (list, List) and isinstance(value, list):
+                (item,) = typing.get_args(option) or (None,)
+                for i, v in enumerate(value):
+                    if item in (float, int) and isinstance(v, str):
+                        try:
+                            float(v)
+                        except ValueError:
+                            return f"{where}[{i}]", v, "a number"
+            if dataclasses.is_dataclass(option):
+                inner = _bad_value(option, value, where + ".")
+                if inner:
+                    return inner
+    return None
+
+
+def load_typed_file(path, schema: Type, error: Type[Exception], what: str, defaults=None):
+    """``yaml_load_typed(schema, file)``; every failure is an ``error`` whose message names
+    the file (``what``: "scenario file", "robot spec"), and where it can, the key and the
+    value."""
+    path = Path(path)
+    if not path.exists():
+        raise error(f"{what} {str(path)!r} does not exist")
+    if path.is_dir():
+        raise error(f"{what} {str(path)!r} is a folder, not a file")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(f"{what} {str(path)!r} cannot be read: {getattr(e, 'strerror', None) or e}") from None
+    if not any(line.strip() and not line.lstrip().startswith("#") for line in text.splitlines()):
+        raise error(f"{what} {str(path)!r} is empty")
+    dups = duplicate_keys(text)
+    if dups:
+        line, key = dups[0]
+        raise error(f"{path}: line {line}: key {key!r} appears twice in the same mapping "
+                    "(YAML would keep only the last)")
+    kwargs = {} if defaults is None else {"defaults": defaults}
+    try:
+        return yaml_load_typed(schema=schema, data=text, **kwargs)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise error(f"{path}: {at}not valid YAML: {problem}") from None
+    except (RuntimeError, ValueError, TypeError) as e:
+        try:
+            found = _bad_value(schema, yaml_load(data=text))
+        except Exception:  # the untyped read fails too: Drake's message says why
+            found = None
+        if found:
+            key, value, expected = found
+            raise error(f"{path}: {key}: {value!r} is not {expected}") from None
+        raise error(f"{path}: {e}") from None
