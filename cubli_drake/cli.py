@@ -5,12 +5,126 @@
 
 import argparse
 import json
+import math
 import os
+import shutil
+import signal
 import sys
+import tempfile
+import threading
 import time
 from pathlib import Path
 
 from . import __version__
+
+
+class CliError(ValueError):
+    """A bad command-line value; the message names the flag and the value."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Python next runs (inside a simulation: at the next step)."""
+
+
+def _port(value: str) -> int:
+    try:
+        port = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--port {value!r}: not an integer") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"--port {port}: must be in 1-65535")
+    return port
+
+
+def _processes(value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--processes {value!r}: not an integer") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(
+            f"--processes {n}: must be at least 1 (leave it out for all cores)")
+    return n
+
+
+def _finite_or_none(value):
+    """``value`` with every NaN or infinity (float or numpy) replaced by None."""
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, float) or type(value).__module__ == "numpy":
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            return value
+        if not math.isfinite(f):
+            return None
+        return value if isinstance(value, (bool, int, float)) else (
+            value.item() if hasattr(value, "item") else f)
+    return value
+
+
+def dumps(value, **kwargs) -> str:
+    """JSON that is always valid: NaN and infinities become null."""
+    return json.dumps(_finite_or_none(value), allow_nan=False, **kwargs)
+
+
+class OutputFolder:
+    """The files of one run, all or none.  They are written into a temporary folder beside
+    ``target`` (created now, so a folder that cannot be written is found before the run)
+    and moved into ``target`` at ``commit``, with Ctrl-C and SIGTERM held off meanwhile.
+    The files an earlier run of the same scenario (``prefix``) left there and this run did
+    not write are removed then, so old and new results are never mixed.  Leaving the
+    ``with`` block without a commit (an error, Ctrl-C) deletes the temporary folder."""
+
+    def __init__(self, target, prefix: str, flag: str = "--out"):
+        self.target, self.prefix = Path(target), prefix
+        if self.target.exists() and not self.target.is_dir():
+            raise CliError(f"{flag} {str(self.target)!r}: exists and is not a folder")
+        parent = self.target.absolute().parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".partial",
+                                             dir=parent))
+            umask = os.umask(0)
+            os.umask(umask)
+            self.tmp.chmod(0o777 & ~umask)  # a new folder's usual mode, not mkdtemp's 0700
+        except OSError as e:
+            raise CliError(f"{flag} {str(self.target)!r}: cannot write in {str(parent)!r}: "
+                           f"{e.strerror or e}") from None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        return False
+
+    def path(self, name: str) -> Path:
+        """Where to write ``name`` now."""
+        return self.tmp / name
+
+    def final(self, name: str) -> Path:
+        """Where ``name`` will be after the commit."""
+        return self.target / name
+
+    def commit(self) -> None:
+        signals = {signal.SIGINT, signal.SIGTERM}
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+        try:
+            new = {p.name for p in self.tmp.iterdir()}
+            if not self.target.exists():
+                os.replace(self.tmp, self.target)
+                return
+            for p in self.target.iterdir():
+                stale = p.name.startswith(self.prefix + ".") or p.name.startswith(self.prefix + "_")
+                if stale and p.is_file() and p.name not in new:
+                    p.unlink()
+            for name in new:
+                os.replace(self.tmp / name, self.target / name)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _robot_arg(value: str) -> str:
@@ -67,7 +181,7 @@ def cmd_list(args) -> int:
     diagrams = diagrams_dir()
     scenarios = sorted(p.stem for p in diagrams.glob("*.yaml")) if diagrams.exists() else []
     if args.json:
-        print(json.dumps({"robots": robots, "pivots": EQUILIBRIA, "scenarios": scenarios,
+        print(dumps({"robots": robots, "pivots": EQUILIBRIA, "scenarios": scenarios,
                           "scenarios_dir": str(diagrams)}))
         return 0
     print("robots:")
@@ -118,7 +232,7 @@ def cmd_analyze(args) -> int:
         out["discretization"] = discretization_summary(lin.discretize(args.discretize))
     out["wall_time_s"] = time.perf_counter() - start
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     kind = "continuous" if lin.time_step == 0 else f"discrete, h = {lin.time_step} s"
     print(f"{out['robot']} on pivot '{out['pivot']}' at '{out['equilibrium']}' ({kind})")
@@ -174,7 +288,7 @@ def _analyze_scenario(args) -> int:
         out.update(roa_analysis(scenario).summary())
     out["wall_time_s"] = time.perf_counter() - start
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     print(f"closed loop of {args.scenario}: {'STABLE' if out['stable'] else 'NOT STABLE'}")
     print("  continuous closed-loop eigenvalues (1/s):")
@@ -205,24 +319,25 @@ def cmd_simulate(args) -> int:
     from .scenario.run import run
 
     scenario = load(args)
-    meshcat = _start_meshcat(args) if args.meshcat else None
-    result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form)
-    summary = result.summary()
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / f"{scenario.name}_logs.npz", time_s=result.times,
-                            tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
-                            torque_Nm=result.torque, plant_state=result.states)
-        (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
-        from .viz.figures import plot_response
+    name = scenario.name
+    with (OutputFolder(args.out, name) if args.out else _nothing()) as out:
+        meshcat = _start_meshcat(args) if args.meshcat else None
+        result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form)
+        summary = result.summary()
+        if out is not None:
+            np.savez_compressed(out.path(f"{name}_logs.npz"), time_s=result.times,
+                                tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
+                                torque_Nm=result.torque, plant_state=result.states)
+            out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
+            from .viz.figures import plot_response
 
-        plot_response(result, out / f"{scenario.name}.png", title=scenario.description)
-        if meshcat is not None:
-            _write_recording(meshcat, out / f"{scenario.name}.html")
-        print(f"[simulate] logs written to {out}", file=sys.stderr)
+            plot_response(result, out.path(f"{name}.png"), title=scenario.description)
+            if meshcat is not None:
+                _write_recording(meshcat, out.path(f"{name}.html"))
+            out.commit()
+            print(f"[simulate] logs written to {out.target}", file=sys.stderr)
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
     else:
         for key, value in summary.items():
             print(f"  {key:<26} {value}")
@@ -234,16 +349,19 @@ def cmd_sysid(args) -> int:
     from .analysis.sysid import run_sysid
 
     kwargs = dict(realizations=2, periods=3) if args.quick else {}
-    result = run_sysid(load(args), workers=args.processes or os.cpu_count() or 1,
-                       progress=not args.json, **kwargs)
-    out = result.summary()
-    if args.out:
-        from .analysis.sysid import plot_bode
+    scenario = load(args)
+    with (OutputFolder(args.out, "sysid") if args.out else _nothing()) as folder:
+        result = run_sysid(scenario, workers=args.processes or os.cpu_count() or 1,
+                           progress=not args.json, **kwargs)
+        out = result.summary()
+        if folder is not None:
+            from .analysis.sysid import plot_bode
 
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        out["figure"] = str(plot_bode(result, Path(args.out) / "sysid_bode.png"))
+            plot_bode(result, folder.path("sysid_bode.png"))
+            folder.commit()
+            out["figure"] = str(folder.final("sysid_bode.png"))
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     print(f"identified on {args.scenario} (SNR {out['snr_db']}):")
     for name, p in out["parameters"].items():
@@ -260,7 +378,7 @@ def cmd_sweep(args) -> int:
                             progress=not args.json or args.progress, scheduler=args.scheduler)
     out = result.summary()
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     lo, hi = out["threshold_bracket_rpm"]
     print(f"jump threshold of {out['robot']} with the {out['brake']} brake: "
@@ -280,20 +398,24 @@ def cmd_demo(args) -> int:
 
     args.scenario = args.scenario or "cube1d_jump_balance"
     scenario = load(args)
-    out = Path(args.out)
-    meshcat = None if args.no_meshcat else _start_meshcat(args)
-    sd = build(scenario, meshcat)
-    result = run_diagram(sd, meshcat=meshcat, progress=not args.json)
-    summary = result.summary()
-    files = {"figure": str(plot_response(result, out / f"{scenario.name}.png",
-                                         title=scenario.description))}
-    if meshcat is not None:
-        files["recording"] = str(_write_recording(meshcat, out / f"{scenario.name}.html"))
-    files["diagram"] = str(export_diagram_graphviz(sd.diagram, out / f"{scenario.name}_diagram.dot"))
-    summary["files"] = files
-    (out / f"{scenario.name}_summary.json").write_text(json.dumps(summary, indent=2))
+    name = scenario.name
+    with OutputFolder(args.out, name) as out:
+        meshcat = None if args.no_meshcat else _start_meshcat(args)
+        sd = build(scenario, meshcat)
+        result = run_diagram(sd, meshcat=meshcat, progress=not args.json)
+        summary = result.summary()
+        plot_response(result, out.path(f"{name}.png"), title=scenario.description)
+        files = {"figure": str(out.final(f"{name}.png"))}
+        if meshcat is not None:
+            _write_recording(meshcat, out.path(f"{name}.html"))
+            files["recording"] = str(out.final(f"{name}.html"))
+        export_diagram_graphviz(sd.diagram, out.path(f"{name}_diagram.dot"))
+        files["diagram"] = str(out.final(f"{name}_diagram.dot"))
+        summary["files"] = files
+        out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
+        out.commit()
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
         return 0
     print(f"\n{scenario.description}")
     print(f"  {'mode':<10} {'from t [s]':>10}")
@@ -312,12 +434,50 @@ def cmd_demo(args) -> int:
     return 0 if summary["balanced"] else 1
 
 
+def _resolve_host(host: str, timeout: float = 5.0) -> None:
+    """Refuse a --host that does not resolve within ``timeout`` seconds (the resolver's
+    own wait can be minutes)."""
+    if host in ("localhost", "127.0.0.1", "::1", "0.0.0.0", "*", ""):
+        return
+    import socket
+
+    result = {}
+
+    def look_up():
+        try:
+            socket.getaddrinfo(host, None)
+            result["ok"] = True
+        except OSError as e:
+            result["error"] = e.strerror or str(e)
+
+    t = threading.Thread(target=look_up, daemon=True)
+    t.start()
+    t.join(timeout)
+    if "ok" not in result:
+        raise CliError(f"--host {host!r}: cannot be resolved "
+                       f"({result.get('error', f'no answer in {timeout:g} s')})")
+
+
 def _start_meshcat(args):
     from .viz.meshcat import start_meshcat
 
-    meshcat = start_meshcat(args.host, args.port)  # localhost unless --host says otherwise
+    _resolve_host(args.host)
+    try:
+        meshcat = start_meshcat(args.host, args.port)  # localhost unless --host says otherwise
+    except RuntimeError as e:
+        raise CliError(f"Meshcat on --host {args.host!r} --port {args.port}: {e}") from None
     print(f"[meshcat] {meshcat.web_url()}", file=sys.stderr, flush=True)
     return meshcat
+
+
+class _nothing:
+    """``with`` without an output folder."""
+
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
 
 
 def _write_recording(meshcat, path: Path) -> Path:
@@ -330,7 +490,7 @@ def _write_recording(meshcat, path: Path) -> Path:
 
 def _meshcat_address_args(s) -> None:
     s.add_argument("--host", default="localhost", help="Meshcat host (default localhost)")
-    s.add_argument("--port", type=int, default=None, help="Meshcat port")
+    s.add_argument("--port", type=_port, default=None, help="Meshcat port (1-65535)")
 
 
 def _scenario_args(s, help_text: str) -> None:
@@ -395,7 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sysid", help="multisine identification of the edge model (paper 001 IV)")
     _scenario_args(s, "an edge-balancing scenario, e.g. cubli_eth_edge_sysid")
     s.add_argument("--quick", action="store_true", help="2 realizations x 3 periods instead of 4 x 7")
-    s.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+    s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
     s.add_argument("--out", default=None, help="folder for the Bode figure")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sysid)
@@ -404,7 +564,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("what", choices=["jump-threshold"])
     s.add_argument("--robot", default="cube1d", type=_robot_arg)
     s.add_argument("--brake", default="ideal", choices=["ideal", "modelled"])
-    s.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+    s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
     s.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address")
     s.add_argument("--progress", action="store_true", help="progress on stderr with --json")
     s.add_argument("--json", action="store_true")
@@ -430,11 +590,29 @@ def main(argv=None) -> int:
     from .model.plant import PlantConfigError
     from .model.robot import RobotSpecError
 
+    def terminate(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminate)
     try:
         return args.func(args)
     except (RobotSpecError, PlantConfigError, AnalysisError, ValueError, RuntimeError) as e:
         print(f"cubli-drake {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"cubli-drake {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:
+        from .scenario.run import RunInterrupted
+
+        at = f" at t = {e.time:.3f} s" if isinstance(e, RunInterrupted) else ""
+        cause = e.cause if isinstance(e, RunInterrupted) else e
+        what = "terminated" if isinstance(cause, Terminated) else "interrupted"
+        print(f"\ncubli-drake {args.command}: {what}{at}; nothing written", file=sys.stderr)
+        return 143 if what == "terminated" else 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

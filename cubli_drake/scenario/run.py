@@ -13,14 +13,29 @@ from .schema import Scenario
 from .scoring import SimulationResult, score
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or another ``KeyboardInterrupt``, the ``cause``) during ``advance``, at the
+    simulated ``time``."""
+
+    def __init__(self, time: float, cause: BaseException):
+        super().__init__(f"interrupted at t = {time:.3f} s")
+        self.time, self.cause = time, cause
+
+
 def advance(sd: ScenarioDiagram, simulator, progress: bool = False, chunk: float = 1.0) -> None:
     """Advance ``simulator`` to the scenario's duration, ``chunk`` seconds at a time,
-    printing the time reached to stderr with ``progress``."""
+    printing the time reached to stderr with ``progress``.  Ctrl-C raises
+    ``RunInterrupted`` with the time reached."""
     s = sd.scenario
     steps = max(1, int(math.ceil(s.duration / chunk)))
     context = simulator.get_context()
     for k in range(1, steps + 1):
-        simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
+        try:
+            simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
+        except RunInterrupted:
+            raise
+        except KeyboardInterrupt as e:
+            raise RunInterrupted(context.get_time(), e) from None
         if progress:
             print(f"\r[simulate] {s.name}: t = {context.get_time():6.2f} / {s.duration:.2f} s",
                   end="", file=sys.stderr, flush=True)
