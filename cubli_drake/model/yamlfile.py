@@ -64,8 +64,9 @@ def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]
         if hint is None:
             continue
         where = f"{path}{key}"
-        options = typing.get_args(hint) if typing.get_origin(hint) is typing.Union else (hint,)
-        for option in options:
+        for option in _options(hint):
+            if option is int and isinstance(value, float) and not value.is_integer():
+                return where, value, "an integer"
             if option in (float, int) and isinstance(value, str):
                 try:
                     float(value)
@@ -86,6 +87,40 @@ def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]
                 inner = _bad_value(option, value, where + ".")
                 if inner:
                     return inner
+    return None
+
+
+def _options(hint) -> tuple:
+    return typing.get_args(hint) if typing.get_origin(hint) is typing.Union else (hint,)
+
+
+def _unknown_key(schema, data, path: str = "") -> Optional[Tuple[str, str, List[str]]]:
+    """(mapping path, key, the keys allowed there) of the first key in ``data`` (untyped)
+    that no field of the dataclass ``schema`` has; a tagged field is searched in every
+    dataclass it may hold."""
+    if not (dataclasses.is_dataclass(schema) and isinstance(data, dict)):
+        return None
+    names = [f.name for f in dataclasses.fields(schema)]
+    hints = _hints(schema)
+    for key, value in data.items():
+        if key == "_tag":  # the untyped reader's record of a !Tag
+            continue
+        if key not in names:
+            where = path.rstrip(".") or schema.__name__
+            return where, key, names
+        nested = [o for o in _options(hints.get(key)) if dataclasses.is_dataclass(o)]
+        if nested and isinstance(value, dict):
+            tag = str(value.get("_tag", "")).lstrip("!")
+            tagged = [o for o in nested if o.__name__ == tag]
+            # the tagged kind; an untagged field only when it can hold one kind alone
+            candidates = tagged or (nested if len(nested) == 1 else [])
+            for option in candidates:
+                found = _unknown_key(option, value, f"{path}{key}.")
+                if found:
+                    where, k, allowed = found
+                    if tagged and where == f"{path}{key}":
+                        where = f"{where} (!{option.__name__})"
+                    return where, k, allowed
     return None
 
 
@@ -125,4 +160,13 @@ def load_typed_file(path, schema: Type, error: Type[Exception], what: str, defau
         if found:
             key, value, expected = found
             raise error(f"{path}: {key}: {value!r} is not {expected}") from None
+        if "unknown to the schema" in str(e):
+            try:
+                unknown = _unknown_key(schema, yaml_load(data=text))
+            except Exception:
+                unknown = None
+            if unknown:
+                where, key, names = unknown
+                raise error(f"{path}: {key!r} is not a key of {where} "
+                            f"(keys: {', '.join(names)})") from None
         raise error(f"{path}: {e}") from None
