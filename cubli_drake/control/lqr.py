@@ -30,10 +30,9 @@ from pydrake.systems.controllers import (
 )
 
 from ..laws.base import LawError
+from ..laws.controller import DEFAULT_PERIOD
 from ..model.linear import controllable_basis, linearize, zoh
 from ..model.robot import RobotSpec
-
-DEFAULT_PERIOD = 0.005  # s; paper 000 section 5, T_d
 
 
 @dataclass
