@@ -156,7 +156,13 @@ def test_cubli_usp_exp1_with_noise_and_the_complementary_filter():
     peak = wheels[after].max()
     spinning = r.times[after & (wheels > 0.05 * peak)]
     assert peak > 50.0 and spinning.max() - release < 6.0
-    assert r.summary()["balanced"]
+    out = r.summary()
+    assert out["balanced"]
+    # the summary counts the settling from the release: paper 003 Fig. 24, "stabilized in
+    # less than 1 second" after the release at about 10 deg
+    assert out["released_at_s"] == release == 1.0
+    assert out["settling_time_s"] == pytest.approx(out["time_to_balance_s"] - release, abs=1e-12)
+    assert 0.0 < out["settling_time_s"] < 1.0 < out["time_to_balance_s"]
 
 
 def test_float_rpy_equals_drakes_roll_pitch_yaw():

@@ -113,6 +113,36 @@ def test_package_uris_and_absolute_paths_reach_the_same_robot(tmp_path):
         build(load_scenario(tmp_path / "bad.yaml"))
 
 
+def test_settling_time_counts_from_the_release():
+    """A tilt held at 10 deg until the release at 1 s, then decaying as 10 deg
+    exp(-(t - 1)/tau): within the 0.5 deg tolerance from t - 1 = tau ln 20 on, so the
+    settling time is the first 5 ms sample at or after that, counted from the release,
+    and time_to_balance_s is the same instant from t = 0."""
+    import math
+
+    import numpy as np
+
+    from cubli_drake.scenario.schema import Scenario
+    from cubli_drake.scenario.scoring import SimulationResult
+
+    s = Scenario(duration=3.0)
+    s.initial.hold_until = 1.0
+    tau = 0.2
+    t = np.arange(0, 3.0 + 1e-9, 0.005)
+    tilt = np.radians(np.where(t < 1.0, 10.0, 10.0 * np.exp(-(t - 1.0) / tau)))
+    r = SimulationResult(s, t, tilt, np.zeros((1, len(t))), np.zeros((1, len(t))),
+                         np.zeros((2, len(t))), None, False, 1.0)
+    out = r.summary()
+    expected = t[np.argmax(t - 1.0 >= tau * math.log(20.0) - 1e-12)] - 1.0
+    assert out["released_at_s"] == 1.0 and out["settling_tolerance_deg"] == 0.5
+    assert out["settling_time_s"] == pytest.approx(expected, abs=1e-12)
+    assert out["time_to_balance_s"] == pytest.approx(1.0 + expected, abs=1e-12)
+    assert abs(expected - tau * math.log(20.0)) < 0.005
+    # already within the tolerance when released: settled at once
+    r.tilt = np.radians(np.where(t < 1.0, 0.1, 0.0))
+    assert r.summary()["settling_time_s"] == 0.0
+
+
 def test_the_builder_puts_the_initial_state_in_the_default_context():
     """The plant's default pose is the scenario's initial pose (no step to forget), the
     simulator starts from the whole initial state, and Initialize takes the sensors'

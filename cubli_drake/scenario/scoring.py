@@ -2,8 +2,16 @@
 
 ``SimulationResult.summary()`` is the JSON object of ``cubli-drake simulate --json``: keys
 ``balanced``, ``final_tilt_deg``, ``max_tilt_deg``, ``time_to_balance_s``,
+``released_at_s``, ``settling_time_s``, ``settling_tolerance_deg``,
 ``max_wheel_speed_rpm``, ``jumped``, ``estimator_rms_error_deg``, ``wall_time_s``,
 ``realtime_factor`` and more.
+
+Times: ``time_to_balance_s`` is absolute (from t = 0): the first time after which the
+tilt stays within ``balance_tolerance_deg``. ``released_at_s`` is when the hand hold
+lets go (``initial.hold_until``; 0 without a hold), and ``settling_time_s`` counts from
+then, as the papers' settling times do: ``time_to_balance_s - released_at_s``, or 0 if
+the tilt was already within the tolerance at the release, with the tolerance stated as
+``settling_tolerance_deg``.
 """
 
 import math
@@ -57,6 +65,10 @@ class SimulationResult:
             "final_tilt_deg": float(math.degrees(abs(self.tilt[-1]))),
             "max_tilt_deg": float(math.degrees(np.max(np.abs(self.tilt)))),
             "time_to_balance_s": t_bal if math.isfinite(t_bal) else None,
+            "released_at_s": float(s.initial.hold_until),
+            "settling_time_s": (max(t_bal, s.initial.hold_until) - s.initial.hold_until
+                                if math.isfinite(t_bal) else None),
+            "settling_tolerance_deg": float(s.balance_tolerance_deg),
             "max_wheel_speed_rpm": float(np.max(np.abs(self.wheel_speed)) * RPM) if self.wheel_speed.size else 0.0,
             "max_torque_Nm": float(np.max(np.abs(self.torque))) if self.torque.size else 0.0,
             "wall_time_s": self.wall_time_s,
