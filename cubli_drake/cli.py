@@ -4,6 +4,7 @@
 """
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -14,6 +15,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Optional
 
 from . import __version__
 
@@ -26,42 +28,38 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where Python next runs (inside a simulation: at the next step)."""
 
 
-def _port(value: str) -> int:
-    try:
-        port = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--port {value!r}: not an integer") from None
-    if not 1 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"--port {port}: must be in 1-65535")
-    return port
+def _int_flag(flag: str, low: int, high: Optional[int] = None, allowed: str = ""):
+    """An argparse type: an integer in [low, high], refused with a message naming
+    ``flag``, the value and ``allowed``."""
+    allowed = allowed or (f"must be in {low}-{high}" if high is not None else f"must be at least {low}")
+
+    def parse(value: str) -> int:
+        try:
+            n = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} {value!r}: not an integer") from None
+        if n < low or (high is not None and n > high):
+            raise argparse.ArgumentTypeError(f"{flag} {n}: {allowed}")
+        return n
+
+    return parse
 
 
-def _processes(value: str) -> int:
-    try:
-        n = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--processes {value!r}: not an integer") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(
-            f"--processes {n}: must be at least 1 (leave it out for all cores)")
-    return n
+_port = _int_flag("--port", 1, 65535)
+_processes = _int_flag("--processes", 1, allowed="must be at least 1 (leave it out for all cores)")
 
 
 def _finite_or_none(value):
-    """``value`` with every NaN or infinity (float or numpy) replaced by None."""
+    """``value`` with every NaN or infinity replaced by None (numpy scalars as the Python
+    numbers they hold)."""
     if isinstance(value, dict):
         return {k: _finite_or_none(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_finite_or_none(v) for v in value]
-    if isinstance(value, float) or type(value).__module__ == "numpy":
-        try:
-            f = float(value)
-        except (TypeError, ValueError):
-            return value
-        if not math.isfinite(f):
-            return None
-        return value if isinstance(value, (bool, int, float)) else (
-            value.item() if hasattr(value, "item") else f)
+    if type(value).__module__ == "numpy" and getattr(value, "shape", None) == ():
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
     return value
 
 
@@ -320,7 +318,7 @@ def cmd_simulate(args) -> int:
 
     scenario = load(args)
     name = scenario.name
-    with (OutputFolder(args.out, name) if args.out else _nothing()) as out:
+    with (OutputFolder(args.out, name) if args.out else contextlib.nullcontext()) as out:
         meshcat = _start_meshcat(args) if args.meshcat else None
         result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form)
         summary = result.summary()
@@ -350,7 +348,7 @@ def cmd_sysid(args) -> int:
 
     kwargs = dict(realizations=2, periods=3) if args.quick else {}
     scenario = load(args)
-    with (OutputFolder(args.out, "sysid") if args.out else _nothing()) as folder:
+    with (OutputFolder(args.out, "sysid") if args.out else contextlib.nullcontext()) as folder:
         result = run_sysid(scenario, workers=args.processes or os.cpu_count() or 1,
                            progress=not args.json, **kwargs)
         out = result.summary()
@@ -468,16 +466,6 @@ def _start_meshcat(args):
         raise CliError(f"Meshcat on --host {args.host!r} --port {args.port}: {e}") from None
     print(f"[meshcat] {meshcat.web_url()}", file=sys.stderr, flush=True)
     return meshcat
-
-
-class _nothing:
-    """``with`` without an output folder."""
-
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc):
-        return False
 
 
 def _write_recording(meshcat, path: Path) -> Path:
