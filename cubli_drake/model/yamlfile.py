@@ -18,14 +18,11 @@ from typing import List, Optional, Tuple, Type
 import yaml
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
-def duplicate_keys(text: str) -> List[Tuple[int, str]]:
+
+def duplicate_keys(root: yaml.Node) -> List[Tuple[int, str]]:
     """(line, key) of every key that repeats a key of the same mapping, block or flow
-    style (PyYAML, which Drake's YAML support depends on, composes the node tree; a
-    document it cannot compose has none: the typed reader then reports the syntax)."""
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return []
+    style, in a document's node tree (``yaml.compose``: PyYAML, which Drake's YAML
+    support depends on)."""
     found: List[Tuple[int, str]] = []
 
     def walk(node):
@@ -41,8 +38,7 @@ def duplicate_keys(text: str) -> List[Tuple[int, str]]:
             for value in node.value:
                 walk(value)
 
-    if root is not None:
-        walk(root)
+    walk(root)
     return found
 
 
@@ -51,6 +47,23 @@ def _hints(cls) -> dict:
         return typing.get_type_hints(cls)
     except Exception:  # a forward reference the module cannot resolve: no hints
         return {}
+
+
+def _not_a_number(value) -> bool:
+    if not isinstance(value, str):
+        return False
+    try:
+        float(value)
+    except ValueError:
+        return True
+    return False
+
+
+def _syntax_error(path, e: yaml.YAMLError) -> str:
+    mark = getattr(e, "problem_mark", None)
+    at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+    return f"{path}: {at}not valid YAML: {problem}"
 
 
 def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]]:
@@ -67,22 +80,16 @@ def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]
         for option in _options(hint):
             if option is int and isinstance(value, float) and not value.is_integer():
                 return where, value, "an integer"
-            if option in (float, int) and isinstance(value, str):
-                try:
-                    float(value)
-                except ValueError:
-                    return where, value, "a number"
+            if option in (float, int) and _not_a_number(value):
+                return where, value, "a number"
             if option is bool and isinstance(value, str) and value.lower() not in ("true", "false"):
                 return where, value, "true or false"
             origin = typing.get_origin(option)
-            if origin in (list, List) and isinstance(value, list):
+            if origin is list and isinstance(value, list):
                 (item,) = typing.get_args(option) or (None,)
                 for i, v in enumerate(value):
-                    if item in (float, int) and isinstance(v, str):
-                        try:
-                            float(v)
-                        except ValueError:
-                            return f"{where}[{i}]", v, "a number"
+                    if item in (float, int) and _not_a_number(v):
+                        return f"{where}[{i}]", v, "a number"
             if dataclasses.is_dataclass(option):
                 inner = _bad_value(option, value, where + ".")
                 if inner:
@@ -137,9 +144,13 @@ def load_typed_file(path, schema: Type, error: Type[Exception], what: str, defau
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
         raise error(f"{what} {str(path)!r} cannot be read: {getattr(e, 'strerror', None) or e}") from None
-    if not any(line.strip() and not line.lstrip().startswith("#") for line in text.splitlines()):
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as e:
+        raise error(_syntax_error(path, e)) from None
+    if root is None:  # only comments and blank lines
         raise error(f"{what} {str(path)!r} is empty")
-    dups = duplicate_keys(text)
+    dups = duplicate_keys(root)
     if dups:
         line, key = dups[0]
         raise error(f"{path}: line {line}: key {key!r} appears twice in the same mapping "
@@ -148,25 +159,19 @@ def load_typed_file(path, schema: Type, error: Type[Exception], what: str, defau
     try:
         return yaml_load_typed(schema=schema, data=text, **kwargs)
     except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise error(f"{path}: {at}not valid YAML: {problem}") from None
+        raise error(_syntax_error(path, e)) from None
     except (RuntimeError, ValueError, TypeError) as e:
         try:
-            found = _bad_value(schema, yaml_load(data=text))
+            data = yaml_load(data=text)
         except Exception:  # the untyped read fails too: Drake's message says why
-            found = None
+            data = None
+        found = _bad_value(schema, data)
         if found:
             key, value, expected = found
             raise error(f"{path}: {key}: {value!r} is not {expected}") from None
-        if "unknown to the schema" in str(e):
-            try:
-                unknown = _unknown_key(schema, yaml_load(data=text))
-            except Exception:
-                unknown = None
-            if unknown:
-                where, key, names = unknown
-                raise error(f"{path}: {key!r} is not a key of {where} "
-                            f"(keys: {', '.join(names)})") from None
+        unknown = _unknown_key(schema, data) if "unknown to the schema" in str(e) else None
+        if unknown:
+            where, key, names = unknown
+            raise error(f"{path}: {key!r} is not a key of {where} "
+                        f"(keys: {', '.join(names)})") from None
         raise error(f"{path}: {e}") from None
