@@ -35,13 +35,19 @@ class RobotSpecError(ValueError):
     """A robot spec or URDF is invalid; the message names the field and the value."""
 
 
+def shipped_dir(checkout: str, installed: str) -> Path:
+    """A folder of shipped data: ``checkout`` at the top of a source checkout (or an
+    editable install), ``cubli_drake/<installed>`` in a regular install (setup.py's data
+    packages)."""
+    package = Path(__file__).resolve().parent.parent  # cubli_drake/
+    if (package.parent / "urdf" / "package.xml").exists():  # a checkout
+        return package.parent / checkout
+    return package / installed
+
+
 def models_dir() -> Path:
     """The folder holding the shipped URDFs, specs and package.xml."""
-    package = Path(__file__).resolve().parent.parent  # cubli_drake/
-    checkout = package.parent / "urdf"  # a source checkout or an editable install
-    if (checkout / "package.xml").exists():
-        return checkout
-    return package / "models"  # a regular install: urdf/ is installed as cubli_drake/models
+    return shipped_dir("urdf", "models")
 
 
 @dataclass

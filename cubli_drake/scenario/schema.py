@@ -33,7 +33,7 @@ from ..laws.brake import BrakeConfig
 from ..laws.imu import ImuConfig
 from ..laws.supervisor import JumpConfig
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
-from ..model.robot import ROBOT_IDS
+from ..model.robot import ROBOT_IDS, shipped_dir
 from ..model.yamlfile import load_typed_file
 from ..station.station import DISTURBANCE_TARGETS, Disturbance, HingeRocking
 
@@ -356,8 +356,4 @@ def diagrams_dir() -> Path:
     """The folder of the shipped scenario files: the repository's ``diagrams/`` in a
     checkout or an editable install, the data package ``cubli_drake/diagrams`` in a
     regular install."""
-    package = Path(__file__).resolve().parent.parent  # cubli_drake/
-    checkout = package.parent / "diagrams"
-    if checkout.is_dir() and (package.parent / "urdf" / "package.xml").exists():
-        return checkout
-    return package / "diagrams"
+    return shipped_dir("diagrams", "diagrams")
