@@ -477,8 +477,7 @@ def _register_ground_visual(plant: MultibodyPlant) -> None:
 def _support_points_cached(urdf: str, urdf_text: str, body_name: str) -> Tuple[tuple, ...]:
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
-    spec = RobotSpec(urdf=urdf, body=body_name, wheel_joints=[])
-    spec.spec_path = str(Path(urdf).parent / "spec.yaml")
+    spec = RobotSpec(urdf=urdf, body=body_name, wheel_joints=[])  # urdf: an absolute path
     model = _parse_robot(plant, spec, weld_wheels=False)
     plant.Finalize()
     inspector = scene_graph.model_inspector()

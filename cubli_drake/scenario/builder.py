@@ -239,13 +239,14 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     x0 = initial_plant_state(scratch, s)
     period = _period(s, spec)
     h = s.plant.multibody.time_step
-    n = period / h if h > 0 else 1.0
-    if h > 0 and not (n >= 1 - 1e-9 and abs(n - round(n)) <= 1e-6 * n):
-        source = "controller.period" if isinstance(s.controller, kinds.ControllerCommon) \
-            else f"robot {spec.name!r} controller_period"
-        raise ScenarioError(
-            f"{where}: plant.multibody.time_step: {h!r} s must divide the {period!r} s tick "
-            f"({source}): a whole number of plant steps per tick")
+    if h > 0:
+        n = period / h  # plant steps per tick
+        if not (n >= 1 - 1e-9 and abs(n - round(n)) <= 1e-6 * n):
+            source = "controller.period" if isinstance(s.controller, kinds.ControllerCommon) \
+                else f"robot {spec.name!r} controller_period"
+            raise ScenarioError(
+                f"{where}: plant.multibody.time_step: {h!r} s must divide the {period!r} s tick "
+                f"({source}): a whole number of plant steps per tick")
     c = s.controller
     has_controller = not isinstance(c, kinds.NoController)
     estimated = not isinstance(s.estimator, kinds.TrueState)

@@ -129,10 +129,8 @@ def Board_(T):
             self.external_inputs = [src for src, _ in externals]
             self._ext_sizes = [size for _, size in externals]
             self._ext_ports = [self.DeclareVectorInputPort(src, size) for src, size in externals]
-            self._group = []
-            for law in laws:
-                x0 = np.asarray(law.initial_state(), float)
-                self._group.append(int(self.DeclareDiscreteState(x0)) if x0.size else -1)
+            x0s = [np.asarray(law.initial_state(), float) for law in laws]
+            self._group = [int(self.DeclareDiscreteState(x0)) if x0.size else -1 for x0 in x0s]
             live = _live(laws, routes, order, latch)
             # Latched outputs: a discrete state group each, written at every tick from the
             # states after it; their ports are Drake's state output ports (no Python when
@@ -159,8 +157,7 @@ def Board_(T):
             self._post_needs = need
             self._memo = None  # (states after the last tick, the outputs computed from them)
             self._entry_memo = [None] * len(laws)
-            post = self._post([np.asarray(law.initial_state(), float) for law in laws],
-                              [np.zeros(n) for n in self._ext_sizes], 0.0, defaults=True)
+            post = self._post(x0s, [np.zeros(n) for n in self._ext_sizes], 0.0, defaults=True)
             self._latch_group = {}
             for i, outs in enumerate(self._latched):
                 for o in outs:
