@@ -121,7 +121,8 @@ def test_controller_holds_still_on_a_bad_sample_and_does_not_latch():
     x, u = _tick(pid, x, 0.05, 0.0)
     before = x.copy()
     x, u_bad = _tick(pid, x, math.nan, 0.0)
-    assert u_bad == 0.0 and np.array_equal(x[2:], before[2:])
+    assert u_bad == 0.0 and np.array_equal(x[2:-3], before[2:-3])  # internal state
+    assert list(x[-3:]) == [1.0, 1.0, 0.0]  # held once, a streak of one, no shutdown
     _, u_good = _tick(pid, x, 0.05, 0.0)
     _, u_ref = _tick(pid, before, 0.05, 0.0)
     assert u_good == u_ref

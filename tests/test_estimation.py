@@ -154,10 +154,15 @@ def test_nan_measurement_holds_the_estimate_and_is_flagged():
     _step(diagram, system, ctx, 9.81 * up / np.linalg.norm(up), [0.01, 0.0, 0.0], 200)
     q_good = out("quaternion").copy()
     assert out("valid")[0] == 1.0
-    _step(diagram, system, ctx, [np.nan, 0.0, 9.81], [0.01, 0.0, 0.0], 5)
+    # accelerometer NaN: the attitude runs on the gyro alone, 0.2 rad/s more than the
+    # bias (the start-up mean, 0.01) for 5 samples of 5 ms turns it by 5 mrad
+    _step(diagram, system, ctx, [np.nan, 0.0, 9.81], [0.21, 0.0, 0.0], 5)
+    q_gyro = out("quaternion").copy()
+    assert 2 * math.acos(min(1.0, abs(q_gyro @ q_good))) == pytest.approx(5 * 0.005 * 0.2, rel=1e-3)
+    # gyro infinite: held
     _step(diagram, system, ctx, [0.0, 0.0, 9.81], [np.inf, 0.0, 0.0], 3)
     q_held = out("quaternion")
-    np.testing.assert_array_equal(q_held, q_good)
+    np.testing.assert_array_equal(q_held, q_gyro)
     assert np.all(np.isfinite(q_held))
     assert out("valid")[0] == 0.0
     assert out("invalid_count")[0] == 8

@@ -31,6 +31,9 @@ class ControllerCommon:
     torque_limit: float = 0.0  # N m; 0 = the robot spec's motor.torque_limit
     fall_limit_deg: float = 39.0  # paper 000 section 4.2
     start: float = 0.0  # s; the output is zero before (e.g. the estimators' bias window)
+    # s of consecutive bad samples ridden through (zero torque) before the controller cuts
+    # its torque for good and latches a fault (docs/faults.md); .inf = never
+    fault_after: float = 0.05
 
 
 @dataclass

@@ -48,7 +48,8 @@ def make_controller(c, cube: CubePlant, *, gated: bool = False, wheel: int = 0,
         return None
     spec = cube.robot
     common = dict(period=c.period, torque_limit=torque_limit(c, spec),
-                  fall_limit=math.radians(c.fall_limit_deg), start=c.start, gated=gated)
+                  fall_limit=math.radians(c.fall_limit_deg), start=c.start, gated=gated,
+                  fault_after=c.fault_after)
     name = name or f"controller_{c.kind}"
     if isinstance(c, cfg.Pid):
         if cube.config.pivot == "ball":

@@ -23,8 +23,13 @@ Gyro bias: averaged over a start-up window (default 1 s; the cube at rest or bal
 then tracked by the integral term; the estimate is the ``gyro_bias`` output (body frame).
 The attitude starts from the first "up" sample and is filtered throughout.
 
-Bad input: a measurement with a NaN or infinity (or a zero "up") is not used: the
-estimate is held, ``valid`` is 0 for that sample, and ``invalid_count`` counts them.
+Bad input: a measurement with a NaN or infinity (or a zero "up") is not used: ``valid``
+is 0 for that sample and ``invalid_count`` counts them.  If only "up" is bad (an
+accelerometer dropout) and the start-up window is over, the attitude propagates on the
+gyro alone (the fusion step without the correction; the bias estimate held); if the
+gyro is bad, the attitude is held and ``angular_velocity`` is NaN, so that a controller
+sees the bad sample (``cubli_drake.laws.controller``: it holds still, and latches a
+fault if the dropout lasts).  ``docs/faults.md``.
 """
 
 import math
@@ -144,6 +149,11 @@ class TiltFusion(Law):
         if not ok:
             x[self._BAD] += 1
             x[self._OK] = 0.0
+            if scalar.value(x[self._N]) >= self.window and scalar.all_finite(u[self.gyro_input]):
+                omega = self.rate(u)
+                if scalar.all_finite(omega):  # "up" is bad: propagate on the gyro alone
+                    x[self._Q], _ = fusion_step(x[self._Q], x[self._I], self.bias(x), E_Z,
+                                                omega, 0.0, 0.0, self.period)
             return x
         x[self._OK] = 1.0
         n = int(scalar.value(x[self._N]))
@@ -160,7 +170,7 @@ class TiltFusion(Law):
     def output(self, x, u, t):
         omega = self.rate(u) if scalar.all_finite(u[self.gyro_input]) else None
         if omega is None or not scalar.all_finite(omega):
-            omega = np.zeros(3)  # a NaN or infinity in the gyro sample: no rate
+            omega = np.full(3, np.nan)  # a NaN or infinity in the gyro sample: no rate
         q = x[self._Q]
         return (q, omega - self.bias(x), self.bias(x), euler_eq8(q), x[self._OK:self._OK + 1],
                 x[self._BAD:self._BAD + 1])

@@ -164,6 +164,10 @@ class LinearFilter(Law):
     State: the held input sample (size), then each channel's filter state (the
     ``scipy.signal.tf2ss`` realization, order states per channel).  The initial state is
     zero; ``steady_state(u0)`` is the state at rest on a constant input.
+
+    A bad sample (NaN or infinity, a sensor dropout) is passed on, not filtered: the
+    channel's output is NaN for that sample (its consumer sees the dropout) and its
+    filter state skips it, so the filter resumes where it was on the next good sample.
     """
 
     def __init__(self, b: Sequence[float], a: Sequence[float], sample_rate_hz: float,
@@ -201,6 +205,9 @@ class LinearFilter(Law):
         for c in range(n):
             held = x[c]
             xc = x[n + m * c:n + m * (c + 1)]
+            if not scalar.isfinite(held):  # a bad sample (NaN, inf): the filter skips it
+                out.extend(xc)
+                continue
             for i in range(m):
                 s = A[i][0] * xc[0]
                 for j in range(1, m):

@@ -90,6 +90,10 @@ def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]
                 for i, v in enumerate(value):
                     if item in (float, int) and _not_a_number(v):
                         return f"{where}[{i}]", v, "a number"
+                    for kind in _list_item_kinds(item, v):  # a list of (tagged) dataclasses
+                        inner = _bad_value(kind, v, f"{where}[{i}].")
+                        if inner:
+                            return inner
             if dataclasses.is_dataclass(option):
                 inner = _bad_value(option, value, where + ".")
                 if inner:
@@ -99,6 +103,17 @@ def _bad_value(schema, data, path: str = "") -> Optional[Tuple[str, object, str]
 
 def _options(hint) -> tuple:
     return typing.get_args(hint) if typing.get_origin(hint) is typing.Union else (hint,)
+
+
+def _list_item_kinds(item, value) -> list:
+    """The dataclass a list entry ``value`` (untyped) is read as: the one its tag names
+    among the list's item type ``item`` (a dataclass or a Union of them), or the only
+    one; none if it is not a mapping."""
+    kinds = [o for o in _options(item) if dataclasses.is_dataclass(o)]
+    if not (kinds and isinstance(value, dict)):
+        return []
+    tag = str(value.get("_tag", "")).lstrip("!")
+    return [o for o in kinds if o.__name__ == tag] or (kinds if len(kinds) == 1 else [])
 
 
 def _unknown_key(schema, data, path: str = "") -> Optional[Tuple[str, str, List[str]]]:
@@ -115,7 +130,18 @@ def _unknown_key(schema, data, path: str = "") -> Optional[Tuple[str, str, List[
         if key not in names:
             where = path.rstrip(".") or schema.__name__
             return where, key, names
-        nested = [o for o in _options(hints.get(key)) if dataclasses.is_dataclass(o)]
+        hint = hints.get(key)
+        if typing.get_origin(hint) is list and isinstance(value, list):
+            (item,) = typing.get_args(hint) or (None,)
+            for i, v in enumerate(value):
+                for option in _list_item_kinds(item, v):
+                    found = _unknown_key(option, v, f"{path}{key}[{i}].")
+                    if found:
+                        where, k, allowed = found
+                        if where == f"{path}{key}[{i}]" and "_tag" in v:
+                            where = f"{where} (!{option.__name__})"
+                        return where, k, allowed
+        nested = [o for o in _options(hint) if dataclasses.is_dataclass(o)]
         if nested and isinstance(value, dict):
             tag = str(value.get("_tag", "")).lstrip("!")
             tagged = [o for o in nested if o.__name__ == tag]

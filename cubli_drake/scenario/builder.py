@@ -37,6 +37,7 @@ from ..control import config as kinds
 from ..control.factory import add_estimator, make_controller, torque_limit
 from ..laws.encoder import WheelSpeedObserver, coarse_wheel_speed
 from ..laws.excitation import TableExcitation
+from ..laws.faults import IMU_FAULTS, BrakeFails, EncoderDropout, MotorDead, MotorStuck, tag
 from ..laws.supervisor import CatchSupervisor, JumpSupervisor
 from ..model import physics
 from ..model.plant import (
@@ -57,10 +58,10 @@ from .schema import Scenario, ScenarioError
 STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "encoder.speed")
 # What every run logs (when the scenario has it); more with build(logs=...).
 DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
-                "attempts", "brake_engaged", "caught")
+                "attempts", "brake_engaged", "caught", "shutdown", "held_samples", "invalid_count")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
                  "excitation", "controller_quaternion", "controller_angular_velocity",
-                 "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
+                 "gyro_bias_estimate", "imu_bias", "reference_quaternion")
 
 
 class SignalLogs:
@@ -220,6 +221,38 @@ def _brake_indices(spec: RobotSpec, indices: Sequence[int], where: str) -> List[
     return out
 
 
+def _check_faults(s: Scenario, spec: RobotSpec, estimated: bool, commands_brakes: bool,
+                  where: str) -> None:
+    """Each fault's indices name a part of the robot that the run has."""
+    for i, f in enumerate(s.faults):
+        at = f"{where}: faults[{i}] ({tag(f)})"
+        if isinstance(f, IMU_FAULTS):
+            if not estimated:
+                raise ScenarioError(f"{at}: the estimator !TrueState reads no IMU: give an "
+                                    "estimator (!Ahrs, !ComplementaryFilter, !MultiAccelerometer)")
+            if f.imu >= len(spec.imus):
+                raise ScenarioError(f"{at}.imu: {f.imu!r} is not an IMU of robot {spec.name!r} "
+                                    f"(0..{len(spec.imus) - 1})")
+        if isinstance(f, EncoderDropout):
+            if not estimated:
+                raise ScenarioError(f"{at}: the estimator !TrueState reads no encoder: give an "
+                                    "estimator (!Ahrs, !ComplementaryFilter, !MultiAccelerometer)")
+            for k, w in enumerate(f.wheels):
+                if w >= spec.num_wheels:
+                    raise ScenarioError(f"{at}.wheels[{k}]: {w!r} is not a wheel of robot "
+                                        f"{spec.name!r} (0..{spec.num_wheels - 1})")
+        if isinstance(f, (MotorDead, MotorStuck)) and f.motor >= spec.num_wheels:
+            raise ScenarioError(f"{at}.motor: {f.motor!r} is not a motor of robot {spec.name!r} "
+                                f"(0..{spec.num_wheels - 1})")
+        if isinstance(f, BrakeFails):
+            if not commands_brakes:
+                raise ScenarioError(f"{at}: nothing commands the brakes: needs a jump, catch or "
+                                    "brake_test")
+            if f.brake >= len(spec.brakes):
+                raise ScenarioError(f"{at}.brake: {f.brake!r} is not a brake of robot "
+                                    f"{spec.name!r} ({len(spec.brakes)} brakes)")
+
+
 def build(s: Scenario, meshcat=None, form: str = "board",
           logs: Sequence[str] = DEFAULT_LOGS) -> ScenarioDiagram:
     """The scenario's whole diagram (module docstring).  ``logs``: the signals logged at
@@ -251,13 +284,14 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     has_controller = not isinstance(c, kinds.NoController)
     estimated = not isinstance(s.estimator, kinds.TrueState)
     commands_brakes = any(x is not None for x in (s.jump, s.catch, s.brake_test))
+    _check_faults(s, spec, estimated, commands_brakes, where)
     station = make_station(spec, StationConfig(
         plant=plant_config, motor=s.motor and has_controller, motor_current="motor_current" in logs,
         imus=estimated, imu_noise=s.sensors.noise,
         imu_config=s.sensors.imu,
         encoders=estimated, brakes=commands_brakes, brake=s.brake, disturbances=list(s.disturbances),
         hold=HandHold(until=s.initial.hold_until), rocking=s.rocking, initial_state=x0,
-        period=period), form=form)
+        period=period, faults=list(s.faults)), form=form)
     cube = station.cube
     cube.plant.SetDefaultPositions(x0[:cube.plant.num_positions()])
     b = DiagramBuilder()
@@ -302,6 +336,8 @@ def build(s: Scenario, meshcat=None, form: str = "board",
                                 else "catch_supervisor.balance_enable")
         wiring.add(controller, **inputs)
         signals["fallen"] = f"{controller.name}.fallen"
+        signals["shutdown"] = f"{controller.name}.shutdown"
+        signals["held_samples"] = f"{controller.name}.held"
         if any(p.name == "reference_quaternion" for p in controller.outputs):
             signals["reference_quaternion"] = f"{controller.name}.reference_quaternion"
         command_src = f"{controller.name}.torque"

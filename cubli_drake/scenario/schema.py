@@ -30,6 +30,7 @@ from ..control import config as kinds
 from ..control.config import Controller, Estimator
 from ..laws.base import LawError
 from ..laws.brake import BrakeConfig
+from ..laws.faults import FAULT_KINDS, Fault, tag, validate_fault
 from ..laws.imu import ImuConfig
 from ..laws.supervisor import JumpConfig
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
@@ -122,6 +123,9 @@ class Scenario:
     catch: Optional[Catch] = None
     excitation: Optional[Excitation] = None
     rocking: Optional[HingeRocking] = None  # a prescribed hinge motion (estimator tests)
+    # Sensor, motor and brake faults in time windows (cubli_drake.laws.faults,
+    # docs/faults.md): !ImuDropout, !StuckGyro, ..., !BrakeFails.
+    faults: List[Fault] = field(default_factory=list)
     initial: InitialState = field(default_factory=InitialState)
     log_period: float = 0.005  # s
     balance_tolerance_deg: float = 0.5  # "balanced": within this of the equilibrium
@@ -264,6 +268,15 @@ def validate(s: Scenario) -> None:
     if s.initial.orientation and (pivot != "free" or len(s.initial.orientation) != 4):
         raise ScenarioError(f"{where}: initial.orientation: {s.initial.orientation!r} needs the free "
                             "pivot and 4 numbers [w, x, y, z]")
+    for i, f in enumerate(s.faults):
+        at = f"faults[{i}] ({tag(f)})" if isinstance(f, FAULT_KINDS) else f"faults[{i}]"
+        try:
+            validate_fault(f, at)
+        except LawError as e:
+            raise ScenarioError(f"{where}: {e}") from None
+    if isinstance(c, kinds.ControllerCommon) and not (c.fault_after >= 0):
+        raise ScenarioError(f"{where}: controller.fault_after: {c.fault_after!r} must be >= 0 "
+                            "seconds (.inf: never)")
     for i, d in enumerate(s.disturbances):
         if d.applied_to not in DISTURBANCE_TARGETS:
             raise _bad(where, f"disturbances[{i}].applied_to", d.applied_to, DISTURBANCE_TARGETS)

@@ -12,6 +12,10 @@ lets go (``initial.hold_until``; 0 without a hold), and ``settling_time_s`` coun
 then, as the papers' settling times do: ``time_to_balance_s - released_at_s``, or 0 if
 the tilt was already within the tolerance at the release, with the tolerance stated as
 ``settling_tolerance_deg``.
+
+``faults`` (with an estimator or a controller): what the faults did (``fault_summary``):
+the scenario's faults, the estimator's invalid samples, the samples the controller held
+still on, and whether, when and why it cut its torque for good (``docs/faults.md``).
 """
 
 import math
@@ -20,6 +24,8 @@ from typing import Dict, Optional
 
 import numpy as np
 
+from ..laws.controller import NONE, SHUTDOWN_REASONS
+from ..laws.faults import tag
 from ..laws.supervisor import BALANCE, BRAKE, MODE_NAMES, STOPPED
 from ..model.plant import equilibrium_pose
 from ..model.rotations import tilt_error
@@ -76,11 +82,36 @@ class SimulationResult:
         }
         if "mode" in self.logs:
             out.update(jump_summary(self.times, self.logs["mode"][0], self.logs["attempts"][0]))
+        if s.faults or "shutdown" in self.logs or "invalid_count" in self.logs:
+            out["faults"] = fault_summary(s, self.times, self.logs)
         if self.estimator_error is not None:
             m = self.times >= s.sensors.bias_window + 1.0
             err = self.estimator_error[m] if np.any(m) else self.estimator_error
             out["estimator_rms_error_deg"] = float(np.degrees(np.sqrt(np.mean(err ** 2))))
         return out
+
+
+def fault_summary(s: Scenario, times, logs) -> dict:
+    """The faults' section of the summary: ``injected`` (each fault's tag, start and end
+    [s]), ``estimator_invalid_samples`` (the estimator's invalid_count at the end; None
+    without an estimator), ``controller`` (``held_samples``: the ticks it held still on a
+    bad sample; ``shut_down``; ``shutdown_reason``,
+    one of ``SHUTDOWN_REASONS``; ``shutdown_time_s``: the first logged time with it)."""
+    out = {"injected": [{"kind": tag(f)[1:], "start_s": float(f.start),
+                         "end_s": float(f.start + f.duration) if math.isfinite(f.duration) else None}
+                        for f in s.faults]}
+    out["estimator_invalid_samples"] = (int(logs["invalid_count"][0, -1])
+                                        if "invalid_count" in logs else None)
+    if "shutdown" in logs:
+        reason = np.rint(logs["shutdown"][0]).astype(int)
+        cut = np.nonzero(reason != NONE)[0]
+        out["controller"] = {
+            "held_samples": int(logs["held_samples"][0, -1]) if "held_samples" in logs else None,
+            "shut_down": bool(len(cut)),
+            "shutdown_reason": SHUTDOWN_REASONS[reason[-1]],
+            "shutdown_time_s": float(times[cut[0]]) if len(cut) else None,
+        }
+    return out
 
 
 def jump_summary(times, mode, attempts) -> dict:

@@ -387,6 +387,20 @@ class MotorLaw:
         names = ["torque", "motor_torque", "friction"]
         return names + (["current"] if self.constants.torque_constant > 0.0 else [])
 
+    @property
+    def full_command(self) -> float:
+        """The command of a driver stuck at full output (``laws.faults.MotorStuck``): the
+        supply voltage for the ``voltage`` driver, else the stall torque K_t V / R_m (the
+        compensated driver then clips at the supply at any wheel speed up to no-load) or
+        the current driver's torque limit, at most the spec's torque or current limit;
+        inf when the motor has no limit."""
+        c = self.constants
+        if self.model == "voltage":
+            if self.driver == "voltage":
+                return c.supply_voltage
+            return min(c.stall_torque, c.torque_constant * c.max_current)
+        return c.max_torque
+
     def supply_voltage(self, command, speed, ops: ScalarOps = NUMPY):
         """The armature voltage [V]: the driver's, clipped at +-supply_voltage."""
         c = self.constants

@@ -21,7 +21,10 @@ outputs
     plant has geometry, ``PlantConfig.scene_graph``).
 
 The sensor error laws and the brake servos run as laws (``cubli_drake.laws``) on the
-station's own board, or one LeafSystem each (``form="laws"``).  Every force on the
+station's own board, or one LeafSystem each (``form="laws"``), and so do the faults
+(``StationConfig.faults``, ``cubli_drake.laws.faults``): a sensor fault between the
+sensor's error law and its sample port, a motor fault between ``wheel_torque_command``
+and the drive, a brake fault between ``brake_command`` and the servos.  Every force on the
 plant is Drake C++ (no Python runs at every plant step): the drive, the disturbance
 windows and the hand.  The drive is one Multiplexer (``drive.DriveInputs``: the torque
 command, the brakes' engaged flags, the plant state) read by one SymbolicVectorSystem
@@ -48,6 +51,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from ..laws.brake import BrakeConfig, BrakeServo, lock_gain, pad_torque, slip_speed
 from ..laws.encoder import Encoder
+from ..laws.faults import SignalFault, windows_on
 from ..laws.imu import ImuConfig, ImuErrors
 from ..model.plant import CubePlant, PlantConfig, add_cube_plant, mass_properties
 from ..model.robot import RobotSpec
@@ -154,6 +158,9 @@ class StationConfig:
     # The plant state the hand holds (the run's initial state); required for a hold.
     initial_state: Optional[np.ndarray] = None
     period: float = 0.005  # the brake servos' tick [s] (the controller period)
+    # Faults (cubli_drake.laws.faults: ImuDropout, ..., BrakeFails), each a SignalFault
+    # law where it acts: on a sensor's samples, the motors' command, the brakes' command.
+    faults: List[object] = field(default_factory=list)
 
 
 @dataclass
@@ -328,6 +335,20 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
             inputs[f"gyro_true_{i}"] = f"{mounts[k].name}.gyro_true"
             imu_outputs[mounts[k].name] = (law_name, i)
         wiring.add(law, **inputs)
+    # IMU faults: between the error law and the sample ports.
+    imu_samples = {}  # (imu name, accel | gyro) -> the wiring source of its samples
+    for k, mount in enumerate(mounts):
+        law_name, i = imu_outputs[mount.name]
+        for kind in ("accel", "gyro"):
+            src = f"{law_name}.{kind}_{i}"
+            windows = windows_on(config.faults, f"imu.{kind}", spec.imus.index(mount))
+            if windows:
+                fault = wiring.add(SignalFault(f"{mount.name}_{kind}_fault", 3, windows,
+                                               1.0 / mount.rate), signal=src)
+                src = f"{fault.name}.signal"
+            imu_samples[mount.name, kind] = src
+    imu_faulted = any(v != f"{imu_outputs[m][0]}.{kind}_{imu_outputs[m][1]}"
+                      for (m, kind), v in imu_samples.items())
 
     # Encoders.
     if config.encoders and n:
@@ -340,6 +361,27 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
         sources["encoder_noise"] = enc_noise.get_output_port()
         wiring.add(Encoder(n, spec.encoder, name="encoder"), wheel_state="wheel_state",
                    noise="encoder_noise")
+    encoder_samples = {kind: f"encoder.{kind}" for kind in ("angle", "speed")}
+    for kind in encoder_samples if config.encoders and n else ():
+        windows = windows_on(config.faults, f"encoder.{kind}", size=n)
+        if windows:
+            fault = wiring.add(SignalFault(f"encoder_{kind}_fault", n, windows, 1.0 / spec.encoder.rate),
+                               signal=f"encoder.{kind}")
+            encoder_samples[kind] = f"{fault.name}.signal"
+
+    # Motor faults: on the command, between the station's input and the drive.
+    from pydrake.systems.primitives import PassThrough
+
+    motor_on = bool(config.motor and n)
+    motor_windows = windows_on(config.faults, "motor", size=n,
+                               full_command=_full_command(cube) if n else math.nan)
+    if motor_windows:
+        command_in = b.AddSystem(PassThrough(n))
+        command_in.set_name("wheel_torque_command")
+        b.ExportInput(command_in.get_input_port(), "wheel_torque_command")
+        sources["wheel_torque_command"] = command_in.get_output_port()
+        wiring.add(SignalFault("motor_fault", n, motor_windows, config.period),
+                   signal="wheel_torque_command")
 
     # Brakes: the servo laws, their command an exported input.
     brakes = spec.brakes if config.brakes else []
@@ -349,19 +391,22 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
         cfg.validate("brake")
         delays = [cfg.resolved(bs)[0] for bs in brakes]
         holds = [cfg.resolved(bs)[2] for bs in brakes]
-        from pydrake.systems.primitives import PassThrough
-
         command = b.AddSystem(PassThrough(len(brakes)))
         command.set_name("brake_command")
         b.ExportInput(command.get_input_port(), "brake_command")
         sources["brake_command"] = command.get_output_port()
-        wiring.add(BrakeServo(delays, holds, config.period, name="brake"), command="brake_command")
+        brake_src = "brake_command"
+        windows = windows_on(config.faults, "brake", size=len(brakes))
+        if windows:
+            fault = wiring.add(SignalFault("brake_fault", len(brakes), windows, config.period),
+                               signal="brake_command")
+            brake_src = f"{fault.name}.signal"
+        wiring.add(BrakeServo(delays, holds, config.period, name="brake"), command=brake_src)
         station.brake_joints = [bs.wheel_joint for bs in brakes]
 
     ports = build_wiring(b, wiring, sources, form=form, prefix=f"{name}_")
 
     # The drive: one multiplexer for the motor law and the pads.
-    motor_on = bool(config.motor and n)
     drive = None
     if motor_on or brakes:
         extra = [("brake_engaged", len(brakes))] if brakes else []
@@ -379,14 +424,18 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
         b.ExportOutput(motor.torque, "wheel_torque")
         if motor.current is not None:
             b.ExportOutput(motor.current, "motor_current")
-        b.ExportInput(motor.command, "wheel_torque_command")
+        if motor_windows:
+            b.Connect(ports["motor_fault.signal"], motor.command)
+        else:
+            b.ExportInput(motor.command, "wheel_torque_command")
     else:
-        from pydrake.systems.primitives import PassThrough
-
         through = b.AddSystem(PassThrough(plant.num_actuators()))
-        through.set_name("wheel_torque_command")
+        through.set_name("wheel_torque" if motor_windows else "wheel_torque_command")
         b.Connect(through.get_output_port(), plant.get_actuation_input_port())
-        b.ExportInput(through.get_input_port(), "wheel_torque_command")
+        if motor_windows:
+            b.Connect(ports["motor_fault.signal"], through.get_input_port())
+        else:
+            b.ExportInput(through.get_input_port(), "wheel_torque_command")
         b.ExportOutput(through.get_output_port(), "wheel_torque")
 
     # The environment: disturbances and the hand.
@@ -419,10 +468,11 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
     if cube.has_scene_graph:
         b.ExportOutput(cube.scene_graph.get_query_output_port(), "query_object")
     for imu_name, (law_name, i) in imu_outputs.items():
-        for kind in ("accel", "gyro", "bias"):
-            b.ExportOutput(ports[f"{law_name}.{kind}_{i}"], f"{imu_name}.{kind}")
+        b.ExportOutput(ports[f"{law_name}.bias_{i}"], f"{imu_name}.bias")
+        for kind in ("accel", "gyro"):
+            b.ExportOutput(ports[imu_samples[imu_name, kind]], f"{imu_name}.{kind}")
     if mounts:
-        if len(groups) == 1:
+        if len(groups) == 1 and not imu_faulted:
             law_name = next(iter(imu_outputs.values()))[0]
             for kind in ("accel", "gyro"):
                 b.ExportOutput(ports[f"{law_name}.{kind}"], f"imus.{kind}")
@@ -431,16 +481,24 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
                 mux = b.AddSystem(Multiplexer([3] * len(mounts)))
                 mux.set_name(f"imus_{kind}")
                 for k, m in enumerate(mounts):
-                    law_name, i = imu_outputs[m.name]
-                    b.Connect(ports[f"{law_name}.{kind}_{i}"], mux.get_input_port(k))
+                    b.Connect(ports[imu_samples[m.name, kind]], mux.get_input_port(k))
                 b.ExportOutput(mux.get_output_port(), f"imus.{kind}")
     if config.encoders and n:
-        b.ExportOutput(ports["encoder.angle"], "encoder.angle")
-        b.ExportOutput(ports["encoder.speed"], "encoder.speed")
+        b.ExportOutput(ports[encoder_samples["angle"]], "encoder.angle")
+        b.ExportOutput(ports[encoder_samples["speed"]], "encoder.speed")
     diagram = b.Build()
     diagram.set_name(name)
     station.diagram = diagram
     return station
+
+
+def _full_command(cube: CubePlant) -> float:
+    """A stuck driver's command (``MotorLaw.full_command``); the spec's torque limit, else
+    inf, for a robot whose motor model does not build."""
+    try:
+        return motor_law(cube).full_command
+    except ValueError:
+        return cube.robot.motor.torque_limit or math.inf
 
 
 def _pad_torque_system(b, station: Station, drive: DriveInputs, continuous: bool):
