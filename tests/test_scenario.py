@@ -173,13 +173,27 @@ def test_a_run_is_reproducible_from_its_seed():
     assert not np.array_equal(a.logs["estimated_quaternion"], c.logs["estimated_quaternion"])
 
 
-def test_the_hand_holds_the_pose_then_lets_go():
-    """The hand hold (C++ in the station): within 0.2 deg of the initial tilt while held,
-    then the controller takes over and the cube settles."""
-    s = load_scenario(diagrams_dir() / "cubli_usp_corner_fl.yaml", ["duration=3"])
+@pytest.mark.parametrize("name, overrides", [
+    ("cubli_usp_corner_fl", ["duration=3"]),  # paper 003 Exp. 1: ball pivot, 10 deg
+    ("cube1d_edge_lqr", ["duration=1.5", "initial.hold_until=0.5", "controller.start=0.5"]),
+])
+def test_the_hand_holds_the_pose_exactly_then_lets_go(name, overrides):
+    """The hand hold (C++ in the station) cancels the plant's gravity at the held pose:
+    while held the tilt is the initial tilt to 1e-9 rad and the pivot is at rest (no sag
+    under gravity); the pivot first moves in the plant step after ``hold_until``, and
+    the controller then settles the cube."""
+    s = load_scenario(diagrams_dir() / f"{name}.yaml", overrides + ["log_period=0.001"])
     r = run(s)
-    held = r.times < s.initial.hold_until
-    assert np.all(np.abs(np.degrees(r.tilt[held]) - s.initial.tilt_deg) < 0.2)
+    release = s.initial.hold_until
+    held = r.times <= release + 1e-12
+    assert np.max(np.abs(r.tilt[held] - math.radians(s.initial.tilt_deg))) < 1e-9
+    sd = build(s)
+    nq, j = sd.cube.plant.num_positions(), sd.cube.pivot_joint
+    v = r.states[nq + j.velocity_start(): nq + j.velocity_start() + j.num_velocities()]
+    assert np.max(np.abs(v[:, held])) < 1e-12  # exactly 0 on drake 1.51, ~1e-17 rad/s on 1.58
+    k = int(np.argmax(~held))  # the first sample after the release
+    assert r.times[k] == pytest.approx(release + 0.001, abs=1e-12) and np.max(np.abs(v[:, k])) > 1e-6
+    assert r.summary()["released_at_s"] == release
     assert r.summary()["final_tilt_deg"] < 0.5
 
 

@@ -76,9 +76,10 @@ class Disturbance:
 
 @dataclass
 class HandHold:
-    """A hand holding the pivot joint at the initial pose until ``until`` seconds: a stiff
-    PD (natural frequency 50 rad/s, damping ratio 1 for a 0.02 kg m^2 body) on the pivot's
-    generalized coordinates."""
+    """A hand holding the pivot joint at the initial pose until ``until`` seconds: the
+    plant's gravity at that pose cancelled, plus a stiff PD (natural frequency 50 rad/s,
+    damping ratio 1 for a 0.02 kg m^2 body) on the pivot's generalized coordinates against
+    anything else."""
 
     until: float = 0.0
     stiffness: float = 50.0
@@ -233,9 +234,12 @@ def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
 
 
 def _hand_hold(builder, cube: CubePlant, hold: HandHold, x0: np.ndarray):
-    """The hand as C++ systems: f = -k_p (q - q0) - k_d v on the pivot's coordinates for
-    t < until, zero after: an Adder forms x - [q0; 0] and a TrajectoryAffineSystem applies
-    the gain D(t) (zero from ``until`` on)."""
+    """The hand as C++ systems: f = -tau_g(q0) - k_p (q - q0) - k_d v on the pivot's
+    coordinates for t < until, zero after: an Adder forms x - [q0; 0] and a
+    TrajectoryAffineSystem applies the gain D(t) and the offset y0(t) = -tau_g(q0) (both
+    zero from ``until`` on).  The offset is the plant's own gravity generalized force at
+    the held pose, so the pose is an exact equilibrium of the held plant: the hand keeps
+    the initial tilt, with no sag."""
     plant = cube.plant
     nq, nv = plant.num_positions(), plant.num_velocities()
     j = cube.pivot_joint
@@ -253,9 +257,19 @@ def _hand_hold(builder, cube: CubePlant, hold: HandHold, x0: np.ndarray):
     for qi, vi in zip(q_idx, v_idx):
         D[vi, qi] = -hold.stiffness
         D[vi, nq + vi] = -hold.damping
+    # Gravity at the held pose, cancelled on the pivot's coordinates: at q0 and rest the
+    # hand's force is exactly -tau_g(q0), so the plant's own gravity term leaves no
+    # residual for the PD to balance by deflecting (without it the PD sags by
+    # tau_g / k_p: 0.14 deg at paper 003 Exp. 1's 10 deg).
+    pc = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(pc, np.asarray(x0, float))
+    tau_g = plant.CalcGravityGeneralizedForces(pc)
+    feedforward = np.zeros((nv, 1))
+    feedforward[v_idx, 0] = -tau_g[v_idx]
     breaks = [0.0, hold.until, hold.until + 1.0]
     Dt = PiecewisePolynomial.ZeroOrderHold(breaks, [D, np.zeros_like(D), np.zeros_like(D)])
-    y0 = PiecewisePolynomial(np.zeros((nv, 1)))
+    y0 = PiecewisePolynomial.ZeroOrderHold(breaks, [feedforward, np.zeros_like(feedforward),
+                                                    np.zeros_like(feedforward)])
     system = builder.AddSystem(TrajectoryAffineSystem(
         PiecewisePolynomial(np.zeros((0, 0))), PiecewisePolynomial(np.zeros((0, nq + nv))),
         PiecewisePolynomial(np.zeros((0, 1))), PiecewisePolynomial(np.zeros((nv, 0))),
