@@ -314,22 +314,25 @@ def _analyze_scenario(args) -> int:
 def cmd_simulate(args) -> int:
     import numpy as np
 
+    from .scenario.builder import DEFAULT_LOGS
     from .scenario.run import run
+    from .viz.figures import figure_logs
 
     scenario = load(args)
     name = scenario.name
     with (OutputFolder(args.out, name) if args.out else contextlib.nullcontext()) as out:
         meshcat = _start_meshcat(args) if args.meshcat else None
-        result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form)
+        logs = DEFAULT_LOGS + figure_logs(scenario) if out is not None else DEFAULT_LOGS
+        result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form, logs=logs)
         summary = result.summary()
         if out is not None:
             np.savez_compressed(out.path(f"{name}_logs.npz"), time_s=result.times,
                                 tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
                                 torque_Nm=result.torque, plant_state=result.states)
             out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
-            from .viz.figures import plot_response
+            from .viz.figures import plot_scenario
 
-            plot_response(result, out.path(f"{name}.png"), title=scenario.description)
+            plot_scenario(result, out.path(f"{name}.png"))
             if meshcat is not None:
                 _write_recording(meshcat, out.path(f"{name}.html"))
             out.commit()
@@ -390,19 +393,19 @@ def cmd_sweep(args) -> int:
 
 def cmd_demo(args) -> int:
     """The main job: cube1d jumps up from lying and balances (paper 000), headless-safe."""
-    from .scenario.builder import build
+    from .scenario.builder import DEFAULT_LOGS, build
     from .scenario.run import run_diagram
-    from .viz.figures import export_diagram_graphviz, plot_response
+    from .viz.figures import export_diagram_graphviz, figure_logs, plot_scenario
 
     args.scenario = args.scenario or "cube1d_jump_balance"
     scenario = load(args)
     name = scenario.name
     with OutputFolder(args.out, name) as out:
         meshcat = None if args.no_meshcat else _start_meshcat(args)
-        sd = build(scenario, meshcat)
+        sd = build(scenario, meshcat, logs=DEFAULT_LOGS + figure_logs(scenario))
         result = run_diagram(sd, meshcat=meshcat, progress=not args.json)
         summary = result.summary()
-        plot_response(result, out.path(f"{name}.png"), title=scenario.description)
+        plot_scenario(result, out.path(f"{name}.png"))
         files = {"figure": str(out.final(f"{name}.png"))}
         if meshcat is not None:
             _write_recording(meshcat, out.path(f"{name}.html"))

@@ -2,6 +2,7 @@
 # and the AHRS in the loop (MPU-6050 noise), struck to ~5 deg at t = 3 s (the paper
 # strikes it to 5.13 deg).
 description: "cube1d on its hinge, parallel PID + AHRS, struck at 3 s"
+paper_figure: "paper 000 Figs. 15-17"
 robot: cube1d
 plant:
   pivot: hinge

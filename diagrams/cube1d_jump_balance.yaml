@@ -3,6 +3,7 @@
 # through the motor model, cuts the motor and triggers the servo brake; the cube flies
 # up and the parallel PID catches it in the -6 .. -39 deg window and balances it.
 description: "cube1d jump-up from lying and balance: spin-up, brake, flight, catch (AHRS in the loop)"
+paper_figure: "paper 000 Figs. 18-20 (the supervisor's modes: Figs. 13-14)"
 robot: cube1d
 plant:
   pivot: hinge

@@ -5,6 +5,7 @@
 # (controller) must be started while holding the Cubli near the equilibrium position"),
 # then released.
 description: "cubli_eth on its corner, LQR with the six-accelerometer tilt estimate"
+paper_figure: "paper 001 Figs. 9-12"
 robot: cubli_eth
 plant:
   pivot: ball

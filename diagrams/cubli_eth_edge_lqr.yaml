@@ -1,6 +1,7 @@
 # Edge balancing with LQR (paper 001 section VI's design on the edge): cubli_eth on the hinge,
 # discrete LQR at 5 ms from Drake's linearization, true state, released 5 deg off upright.
 description: "cubli_eth on its edge (hinge), discrete LQR, released at 5 deg"
+# paper_figure: none (no paper shows edge balancing with LQR; the panels are paper 000 Figs. 15-17's)
 robot: cubli_eth
 plant:
   pivot: hinge

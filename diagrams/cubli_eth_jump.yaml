@@ -5,6 +5,7 @@
 # the loop.  Edge to corner (Fig. 2b) is studied
 # in cubli_drake.experiments.edge_to_corner.
 description: "cubli_eth face to edge on the ground (free pivot), brake wheel 1, LQR catches"
+paper_figure: "paper 001 Fig. 2a (face to edge)"
 robot: cubli_eth
 plant:
   pivot: free

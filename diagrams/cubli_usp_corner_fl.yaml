@@ -4,6 +4,7 @@
 # IMU, paper 003 section V) averages its gyro bias, released at 1 s.  Paper: stabilized
 # in under 1 s, the wheels decay in about 5 s.
 description: "cubli_usp on its corner, feedback linearization + complementary filter, released at 10 deg (Exp. 1)"
+paper_figure: "paper 003 Figs. 24-25 (Exp. 1)"
 robot: cubli_usp
 plant:
   pivot: ball

@@ -3,6 +3,7 @@
 # `--set 'controller=!EulerPd {}'`) for the
 # linear baseline of Fig. 27.
 description: "cubli_usp on its corner, 0.2 N m for 0.2 s on the x and y motors (Exp. 3)"
+paper_figure: "paper 003 Fig. 28 (Exp. 3; Fig. 27 with controller: !EulerPd)"
 robot: cubli_usp
 plant:
   pivot: ball

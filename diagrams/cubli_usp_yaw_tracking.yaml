@@ -1,6 +1,7 @@
 # Paper 003 Exp. 2: a sinusoidal yaw reference (30 deg at 0.2 Hz) keeps the wheel speeds
 # bounded while balancing on the corner.
 description: "cubli_usp on its corner tracking a sinusoidal yaw reference (Exp. 2)"
+paper_figure: "paper 003 Fig. 26 (Exp. 2)"
 robot: cubli_usp
 plant:
   pivot: ball

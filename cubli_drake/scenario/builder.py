@@ -57,10 +57,10 @@ from .schema import Scenario, ScenarioError
 STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "encoder.speed")
 # What every run logs (when the scenario has it); more with build(logs=...).
 DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
-                "attempts", "brake_engaged", "caught")
+                "attempts", "brake_engaged", "caught", "reference_quaternion")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
                  "excitation", "controller_quaternion", "controller_angular_velocity",
-                 "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
+                 "gyro_bias_estimate", "invalid_count", "imu_bias")
 
 
 class SignalLogs:

@@ -104,6 +104,9 @@ class Excitation:
 class Scenario:
     name: str = ""
     description: str = ""
+    # The paper figure the run corresponds to ("paper 003 Fig. 26"), in its figure's title
+    # (cubli_drake.viz.figures); empty: the figure kind's own.
+    paper_figure: str = ""
     robot: str = "cube1d"  # an id, or a path to a robot spec (relative to this file)
     plant: PlantConfig = field(default_factory=PlantConfig)
     simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..laws.supervisor import BALANCE, BRAKE, MODE_NAMES, STOPPED
 from ..model.plant import equilibrium_pose
-from ..model.rotations import tilt_error
+from ..model.rotations import quat_to_rotation, rpy_from_rotation, tilt_error
 from .schema import Scenario
 
 RPM = 60.0 / (2 * math.pi)
@@ -40,6 +40,17 @@ class SimulationResult:
     fallen: bool
     wall_time_s: float
     logs: Dict[str, np.ndarray] = field(default_factory=dict)
+    # From the logged plant state, for the figures (``score`` fills them; None otherwise):
+    # roll, pitch, yaw [rad] (Drake's R = Rz(yaw) Ry(pitch) Rx(roll)) of R_WB R_WE^T, the
+    # body's rotation away from the target equilibrium E in world axes (yaw unwrapped; on
+    # the hinge the roll is the signed tilt about the axle, world x).
+    attitude: Optional[np.ndarray] = None  # (3, N) rad
+    angular_velocity_W: Optional[np.ndarray] = None  # (3, N) rad/s, the body's, world axes
+    body_rate: Optional[np.ndarray] = None  # (3, N) rad/s, the body's, body axes
+    wheel_angle: Optional[np.ndarray] = None  # (n, N) rad, relative to the body
+    # The same yaw of the controller's logged reference (paper 003 Exp. 2), if logged,
+    # mapped from the estimator's world to the true one; NaN before the controller starts.
+    yaw_reference: Optional[np.ndarray] = None  # (N,) rad
 
     def time_to_balance(self, tolerance: float) -> float:
         """First time after which the tilt stays within ``tolerance`` (inf if never)."""
@@ -111,9 +122,13 @@ def score(sd, context, wall: float) -> SimulationResult:
                          "nothing to score")
     times, log = sd.logs.read(context)
     states = log["plant_state"]
-    up0 = equilibrium_pose(cube, s.target_equilibrium()).rotation().matrix().T @ [0, 0, 1.0]
+    R_WE = equilibrium_pose(cube, s.target_equilibrium()).rotation().matrix()
+    up0 = R_WE.T @ [0, 0, 1.0]
     scratch = plant.CreateDefaultContext()
     tilt = np.empty(len(times))
+    attitude = np.empty((3, len(times)))
+    w_W = np.empty((3, len(times)))
+    body_rate = np.empty((3, len(times)))
     R_true = []
     for k in range(len(times)):
         plant.SetPositionsAndVelocities(scratch, states[:, k])
@@ -121,8 +136,31 @@ def score(sd, context, wall: float) -> SimulationResult:
         R_true.append(R)
         up = R.T @ [0, 0, 1.0]
         tilt[k] = math.acos(max(-1.0, min(1.0, float(up @ up0))))
+        attitude[:, k] = rpy_from_rotation(R @ R_WE.T)
+        w_W[:, k] = plant.EvalBodySpatialVelocityInWorld(scratch, cube.body).rotational()
+        body_rate[:, k] = R.T @ w_W[:, k]
+    attitude[2] = np.unwrap(attitude[2])
     nq = plant.num_positions()
     wheel = np.array([states[nq + j.velocity_start()] for j in cube.wheel_joints])
+    wheel_angle = np.array([states[j.position_start()] for j in cube.wheel_joints])
+    yaw_ref = None
+    if "reference_quaternion" in log:
+        # The reference R_ŴR is in the estimator's world Ŵ; in the true world it is
+        # R_WB R_ŴB^T R_ŴR (the estimate logged at the same sample).  NaN before the
+        # controller starts (it latches its reference then).
+        q = log["reference_quaternion"]
+        q_est = log.get("estimated_quaternion")
+        yaw_ref = np.full(q.shape[1], np.nan)
+        start = getattr(s.controller, "start", 0.0)
+        # (a start at 0 latches at Initialize; a later one at its tick, after the
+        # logger's sample at that instant)
+        for k in np.flatnonzero(times >= 0.0 if start <= 0.0 else times > start + 1e-9):
+            R_WR = quat_to_rotation(q[:, k])
+            if q_est is not None:
+                R_WR = R_true[k] @ quat_to_rotation(q_est[:, k]).T @ R_WR
+            yaw_ref[k] = rpy_from_rotation(R_WR @ R_WE.T)[2]
+        on = ~np.isnan(yaw_ref)
+        yaw_ref[on] = np.unwrap(yaw_ref[on])
     est_err = None
     if "estimated_quaternion" in log:
         q = log["estimated_quaternion"]
@@ -134,4 +172,5 @@ def score(sd, context, wall: float) -> SimulationResult:
         scenario=s, times=times, tilt=tilt, wheel_speed=wheel,
         torque=log["torque"] if "torque" in log else np.zeros((0, 0)),
         states=states, estimator_error=est_err, fallen=fallen, wall_time_s=wall,
-        logs=log)
+        logs=log, attitude=attitude, angular_velocity_W=w_W, body_rate=body_rate,
+        wheel_angle=wheel_angle, yaw_reference=yaw_ref)

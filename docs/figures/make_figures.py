@@ -1,6 +1,10 @@
 """Regenerate the figures of docs/ from the shipped scenarios.
 
-Run: .venv/bin/python docs/figures/make_figures.py   (about a minute)
+One figure per shipped scenario (``<scenario>.png``, the panels of the paper figure it
+corresponds to, ``cubli_drake.viz.figures``), paper 003 Exp. 3's comparison, the jump
+threshold and the identification's Bode plot (paper 001 Fig. 8).
+
+Run: .venv/bin/python docs/figures/make_figures.py   (a few minutes)
 """
 
 import json
@@ -14,17 +18,19 @@ import numpy as np  # noqa: E402
 
 from cubli_drake.control import config as kinds  # noqa: E402
 from cubli_drake.experiments.sweep import jump_threshold  # noqa: E402
+from cubli_drake.analysis.sysid import make_figure as sysid_figure  # noqa: E402
+from cubli_drake.scenario.builder import DEFAULT_LOGS  # noqa: E402
 from cubli_drake.scenario.run import run  # noqa: E402
 from cubli_drake.scenario.schema import diagrams_dir, load_scenario  # noqa: E402
-from cubli_drake.viz.figures import plot_response  # noqa: E402
+from cubli_drake.viz.figures import figure_logs, plot_scenario  # noqa: E402
 
 HERE = Path(__file__).parent
 
 
 def response(name):
     s = load_scenario(diagrams_dir() / f"{name}.yaml")
-    r = run(s)
-    plot_response(r, HERE / f"{name}.png", title=s.description)
+    r = run(s, logs=DEFAULT_LOGS + figure_logs(s))
+    plot_scenario(r, HERE / f"{name}.png")
     return r.summary()
 
 
@@ -49,6 +55,8 @@ def exp3():
         ax.set_title(f"{torque} N m for 0.2 s on the x and y motors", fontsize=9)
         ax.legend(fontsize=8)
     axes[1].set_xlabel("time [s]")
+    fig.suptitle("paper 003 Exp. 3: Fig. 27 (linear, euler_pd) against Fig. 28 (nonlinear, "
+                 "feedback_linearization)", fontsize=10)
     fig.tight_layout()
     fig.savefig(HERE / "cubli_usp_exp3.png", dpi=110)
     plt.close(fig)
@@ -79,10 +87,10 @@ def threshold():
 
 
 def main():
-    results = {name: response(name) for name in
-               ("cube1d_jump_balance", "cube1d_balance_pid", "cubli_usp_corner_fl", "cubli_eth_corner_lqr")}
+    results = {p.stem: response(p.stem) for p in sorted(diagrams_dir().glob("*.yaml"))}
     results["exp3"] = exp3()
     results["threshold"] = threshold()
+    results["sysid"] = sysid_figure(HERE / "cubli_eth_sysid_bode.png")[1]
     (HERE / "figures.json").write_text(json.dumps(results, indent=1, default=str))
     print(json.dumps({"exp3": results["exp3"], "threshold": results["threshold"]}, indent=1))
 

@@ -47,7 +47,8 @@ def plot_bode(result: SysidResult, path, output: str = "theta_dot", title: Optio
     ax.legend(fontsize=8, loc="best")
     name = {"theta": "G_1", "theta_dot": "G_2", "wheel_speed": "G_3"}[output]
     st = result.settings
-    ax.set_title(title or (f"{result.spec.name} on its edge: ${name}$ "
+    paper = "paper 001 Fig. 8" if output == "theta_dot" else "as paper 001 Fig. 8"
+    ax.set_title(title or (f"{paper}: {result.spec.name} on its edge, ${name}$ "
                            f"(R = {st['realizations']}, P = {st['periods']}, "
                            f"{st['amplitude_A']:g} A per line)"), fontsize=10)
     axp.semilogx(f, np.degrees(np.unwrap(np.angle(G))), "-", color="tab:green", lw=2)
