@@ -16,7 +16,7 @@
 # The plant is continuous (time_step 0): with the controller's zero-order hold the
 # sampled data then follow the ZOH discretization of eq. (23) exactly.
 description: "cubli_eth on its edge under the nominal LQR, six-accelerometer estimate: the sysid closed loop (paper 001 section IV)"
-paper_figure: "paper 001 Figs. 6-7 (the unexcited loop; the Bode plot, Fig. 8: cubli-drake sysid --out)"
+paper_figure: "paper 001 Figs. 6-7, unexcited (the Bode plot, Fig. 8: cubli-drake sysid --out)"
 robot: cubli_eth
 plant:
   pivot: hinge

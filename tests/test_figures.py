@@ -67,7 +67,7 @@ def test_every_shipped_scenario_names_its_paper_figure():
     for name in names:
         s = load_scenario(diagrams_dir() / f"{name}.yaml")
         assert figure_kind(s) == EXPECTED[name][0], name
-        title = figures.figure_title(s)
+        title = " ".join(figures.figure_title(s).split())  # wrapped to the figure's width
         assert re.search(r"paper 00[013] Figs?\. \d", title) and s.description in title, (name, title)
         if s.paper_figure:
             assert s.paper_figure in title
@@ -214,3 +214,14 @@ def test_the_demo_figures_inset_zooms_on_the_jump(jump):
     y = ins.get_lines()[0].get_ydata()
     # the window holds the lift-off: the tilt leaves the floor (-45 deg) inside it
     assert y[0] == pytest.approx(-45.0, abs=0.5) and y[-1] > -20.0
+
+
+def test_readme_links_each_shipped_scenarios_committed_figure():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    for name in EXPECTED:
+        png = root / "docs" / "figures" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+        assert f"(docs/figures/{name}.png)" in readme, name

@@ -229,9 +229,10 @@ def figure_logs(scenario) -> Tuple[str, ...]:
 
 def figure_title(scenario) -> str:
     """The scenario's description and the paper figure it corresponds to."""
-    paper = getattr(scenario, "paper_figure", "") or \
-        f"panels of {FIGURE_KINDS[figure_kind(scenario)].paper}"
-    return f"{scenario.description or scenario.name}\n{paper}"
+    paper = scenario.paper_figure or f"panels of {FIGURE_KINDS[figure_kind(scenario)].paper}"
+    import textwrap
+
+    return "\n".join(textwrap.fill(line, 95) for line in (scenario.description or scenario.name, paper))
 
 
 def make_figure(result):
