@@ -432,6 +432,40 @@ def cmd_demo(args) -> int:
     return 0 if summary["balanced"] else 1
 
 
+def _positive_seconds(value: str) -> float:
+    """``--duration``: a positive, finite number of seconds."""
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--duration {value!r}: not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"--duration {value!r}: must be a positive number of seconds")
+    return v
+
+
+def cmd_play(args) -> int:
+    """A scenario live in Meshcat until Stop, --duration or Ctrl-C (scenario.play)."""
+    from .scenario.play import PlaySession
+
+    scenario = load(args)
+    meshcat = _start_meshcat(args)
+    session = PlaySession(scenario, meshcat)
+    if not args.json:
+        print(f"[play] {scenario.name}: open {meshcat.web_url()}; buttons Push (Space), Reset (R), "
+              f"Stop (Escape){', Jump (J)' if session.sd.supervisor is not None else ''}; "
+              "Ctrl-C here also stops", file=sys.stderr, flush=True)
+    session.run(args.play_duration, realtime=True)
+    summary = {"scenario": scenario.name, "played_s": session.played, "pushes": session.push_count,
+               "gains": dict(zip(session.sd.controller.gain_names(), session.gains.tolist())),
+               **session.readout()}
+    if args.json:
+        print(dumps(summary))
+    else:
+        for key, value in summary.items():
+            print(f"  {key:<26} {value}")
+    return 0
+
+
 def _resolve_host(host: str, timeout: float = 5.0) -> None:
     """Refuse a --host that does not resolve within ``timeout`` seconds (the resolver's
     own wait can be minutes)."""
@@ -539,6 +573,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress on stderr")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("play", help="a scenario live in Meshcat: push it, retune it, reset it")
+    _scenario_args(s, "a balancing or jump scenario")
+    s.add_argument("--duration", dest="play_duration", type=_positive_seconds, default=None, metavar="SECONDS",
+                   help="stop after this many seconds (default: until Stop or Ctrl-C)")
+    _meshcat_address_args(s)
+    s.add_argument("--json", action="store_true", help="the final readout as one JSON object")
+    s.set_defaults(func=cmd_play)
 
     s = sub.add_parser("sysid", help="multisine identification of the edge model (paper 001 IV)")
     _scenario_args(s, "an edge-balancing scenario, e.g. cubli_eth_edge_sysid")

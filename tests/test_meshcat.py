@@ -82,32 +82,70 @@ def test_a_scene_graph_only_with_a_visualizer_or_contact():
         apply_overrides(load_scenario(diagrams_dir() / "cube1d_edge_lqr.yaml"), ["plant.scene_graph=maybe"])
 
 
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed (.ci/run installs it)")
+def test_the_play_page_has_its_controls_and_shows_the_cube(tmp_path):
+    """``cubli-drake play``'s live page (the Meshcat server of a PlaySession, the jump
+    scenario): the browser's DOM holds every button, gain slider and readout of the
+    session, and a screenshot shows the cube."""
+    from cubli_drake.scenario import play
+
+    meshcat = start_meshcat()
+    session = play.PlaySession(load_scenario(diagrams_dir() / "cube1d_jump_balance.yaml"), meshcat)
+    session.run(0.5, realtime=False)
+    labels = [play.PUSH, play.RESET, play.STOP, play.JUMP, play.PUSH_IMPULSE, play.PUSH_DIRECTION,
+              play.TILT, play.wheel_readout(0), play.MODE] + [k.label for k in session.knobs]
+    assert any(label.startswith("PID") for label in labels)
+    dom = _chromium(meshcat.web_url(), tmp_path, "dom").read_text()
+    missing = [label for label in labels if label not in dom]
+    assert not missing, f"the page lacks {missing}"
+    import matplotlib.image
+
+    img = matplotlib.image.imread(str(_chromium(meshcat.web_url(), tmp_path, "shot")))[..., :3]
+    h, w, _ = img.shape
+    centre = img[h // 4: 3 * h // 4, w // 4: 3 * w // 4]
+    # the orange wheel (0.85, 0.35, 0.1), here seen through the estimate's translucent
+    # blue ghost: clearly redder than green and blue (the floor and sky are grey-green)
+    r, g, b = centre[..., 0], centre[..., 1], centre[..., 2]
+    wheel = (r > 0.5) & (r > g + 0.12) & (r > b + 0.12)
+    assert wheel.sum() > 300, f"only {wheel.sum()} wheel pixels: no wheel on screen"
+
+
 def _screenshot(page, tmp_path, attempts=3, timeout=90):
-    """A headless-Chromium screenshot of ``page``. Chromium now and then hangs (one CI run
-    waited 120 s for a screenshot that takes 5-20 s here); each attempt runs in its
-    own process group, which is killed whole on a timeout, with a fresh profile, and the
-    next attempt starts clean. Fails after ``attempts`` hangs or on any Chromium error."""
+    return _chromium(page.as_uri(), tmp_path, "shot", attempts, timeout)
+
+
+def _chromium(uri, tmp_path, what, attempts=3, timeout=90):
+    """Headless Chromium on ``uri``: a screenshot (``what`` "shot", the PNG's path) or the
+    DOM after the page's scripts ran ("dom", a file holding it). Chromium now and then
+    hangs (one CI run waited 120 s for a screenshot that takes 5-20 s here); each attempt
+    runs in its own process group, which is killed whole on a timeout, with a fresh
+    profile, and the next attempt starts clean. Fails after ``attempts`` hangs or on any
+    Chromium error."""
     import os
     import signal
 
     for attempt in range(attempts):
-        shot = tmp_path / f"shot{attempt}.png"
-        log = tmp_path / f"chromium{attempt}.log"
-        with open(log, "wb") as out:
+        shot = tmp_path / f"{what}{attempt}.png"
+        dom = tmp_path / f"{what}{attempt}.html"
+        log = tmp_path / f"chromium_{what}{attempt}.log"
+        action = [f"--screenshot={shot}"] if what == "shot" else ["--dump-dom"]
+        with open(log, "wb") as err, open(dom, "wb") as out:
             proc = subprocess.Popen(
                 [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
                  "--enable-unsafe-swiftshader", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run",
-                 f"--user-data-dir={tmp_path / f'profile{attempt}'}", "--window-size=900,700",
-                 "--virtual-time-budget=8000", f"--screenshot={shot}", page.as_uri()],
-                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+                 f"--user-data-dir={tmp_path / f'profile_{what}{attempt}'}", "--window-size=900,700",
+                 "--virtual-time-budget=8000", *action, uri],
+                stdout=out if what == "dom" else err, stderr=err, start_new_session=True)
             try:
                 rc = proc.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
                 continue
-        assert rc == 0 and shot.exists(), f"chromium exit {rc}: {log.read_text()[-2000:]}"
-        return shot
+        result = shot if what == "shot" else dom
+        assert rc == 0 and result.exists() and result.stat().st_size > 0, \
+            f"chromium exit {rc}: {log.read_text()[-2000:]}"
+        return result
     pytest.fail(f"chromium hung {attempts} times ({timeout} s each); last log: "
                 f"{log.read_text()[-2000:]}")

@@ -41,14 +41,16 @@ def torque_limit(c: cfg.ControllerCommon, spec) -> float:
 
 
 def make_controller(c, cube: CubePlant, *, gated: bool = False, wheel: int = 0,
-                    name: Optional[str] = None) -> Optional[ControllerLaw]:
+                    name: Optional[str] = None, tunable: bool = False) -> Optional[ControllerLaw]:
     """The controller law of kind ``c`` for ``cube``'s robot.  ``gated``: with an
-    ``enable`` input (a supervisor's hand-over); ``wheel``: the wheel the edge PID drives."""
+    ``enable`` input (a supervisor's hand-over); ``wheel``: the wheel the edge PID drives;
+    ``tunable``: its gains from a ``gains`` input (``ControllerLaw``)."""
     if isinstance(c, cfg.NoController):
         return None
     spec = cube.robot
     common = dict(period=c.period, torque_limit=torque_limit(c, spec),
-                  fall_limit=math.radians(c.fall_limit_deg), start=c.start, gated=gated)
+                  fall_limit=math.radians(c.fall_limit_deg), start=c.start, gated=gated,
+                  tunable=tunable)
     name = name or f"controller_{c.kind}"
     if isinstance(c, cfg.Pid):
         if cube.config.pivot == "ball":

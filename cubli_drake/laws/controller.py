@@ -16,6 +16,10 @@ holds them on ``torque`` until the next tick.  The tick rule, in this order:
 6. the law's torque, zeroed if not finite, saturated, then its internal state advances.
 
 State: [torque (n), fallen (1), the law's internal state].
+
+``tunable``: the law's gains (``gain_names``, ``gain_vector``) come from an input
+``gains`` instead, read at every tick (``cubli-drake play``'s sliders): the tick runs the
+law ``with_gains`` of that input, the same code as a law built with those gains.
 """
 
 import math
@@ -47,7 +51,8 @@ class ControllerLaw(Law):
 
     def __init__(self, name: str, num_wheels: int, period: float = DEFAULT_PERIOD,
                  torque_limit: float = math.inf, fall_limit: float = FALL_LIMIT,
-                 start: float = 0.0, gated: bool = False, tick_at_initialization: bool = False):
+                 start: float = 0.0, gated: bool = False, tick_at_initialization: bool = False,
+                 tunable: bool = False):
         self.name = name
         self.num_wheels = n = int(num_wheels)
         self.period = check_positive(name, "period", period)
@@ -60,8 +65,11 @@ class ControllerLaw(Law):
         # Corner controllers also tick at Drake's Initialize: the torque of the first
         # plant step is then the one for the initial state.
         self.initializes = bool(tick_at_initialization)
+        self.tunable = bool(tunable)
+        self._tuned = None  # (gains, the law with them) of the last tick
         self.inputs = ports(("quaternion", 4), ("angular_velocity", 3), ("wheel_angle", n),
-                            ("wheel_speed", n), *((("enable", 1),) if gated else ()))
+                            ("wheel_speed", n), *((("enable", 1),) if gated else ()),
+                            *((("gains", self.num_gains()),) if tunable else ()))
         self.outputs = ports(("torque", n), ("fallen", 1), *self.extra_outputs())
 
     # ------------------------------------------------------------ for subclasses
@@ -103,6 +111,32 @@ class ControllerLaw(Law):
         """The internal state while a gated controller is off."""
         return self.initial_internal()
 
+    def num_gains(self) -> int:
+        """The size of ``gain_vector`` (known before the subclass's ``__init__`` ends)."""
+        raise NotImplementedError
+
+    def gain_names(self) -> List[str]:
+        """The names of the entries of ``gain_vector``."""
+        raise NotImplementedError
+
+    def gain_vector(self) -> np.ndarray:
+        """The law's gains as one vector (what the ``gains`` input of a tunable law
+        carries)."""
+        raise NotImplementedError
+
+    def with_gains(self, gains) -> "ControllerLaw":
+        """A copy of this law with ``gains`` (a ``gain_vector``) instead of its own."""
+        raise NotImplementedError
+
+    def tuned(self, gains) -> "ControllerLaw":
+        """The law that runs a tick with the ``gains`` input (cached while it is the same)."""
+        key = tuple(float(scalar.value(g)) for g in gains)
+        if self._tuned is None or self._tuned[0] != key:
+            law = self.with_gains(np.array(key))
+            law.tunable, law._tuned = False, None
+            self._tuned = (key, law)
+        return self._tuned[1]
+
     # ------------------------------------------------------------------ the law
     def initial_state(self) -> np.ndarray:
         return np.concatenate([np.zeros(self.num_wheels + 1), self.initial_internal()])
@@ -132,15 +166,16 @@ class ControllerLaw(Law):
             return self._pack(np.zeros(n), x[n], z)  # a bad sample: hold still
         u = dict(u)
         u["quaternion"] = q / scalar.sqrt(qq)
-        m = self.measure(z, u, t)
-        z = self.latch(z, m, t)
-        if fall_latch(scalar.value(x[n]) > 0.5, self.tilt(z, m, t), self.fall_limit):
+        law = self.tuned(u["gains"]) if self.tunable else self
+        m = law.measure(z, u, t)
+        z = law.latch(z, m, t)
+        if fall_latch(scalar.value(x[n]) > 0.5, law.tilt(z, m, t), self.fall_limit):
             return self._pack(np.zeros(n), 1.0, z)
-        tau = self.control(z, m, t)
+        tau = law.control(z, m, t)
         if not scalar.all_finite(tau):
             tau = np.zeros(n)  # never send NaN to a motor
         tau = saturate(tau, self.torque_limit)
-        return self._pack(tau, 0.0, self.advance(z, m, tau, t))
+        return self._pack(tau, 0.0, law.advance(z, m, tau, t))
 
     def initialize(self, x, u, t):
         return self.update(x, u, t)

@@ -35,6 +35,8 @@ Frames: quaternions are [w, x, y, z] of R_WB; angular velocity in the body frame
 spins about body axis i; tau_i > 0 accelerates wheel i, the body feels -tau_i.
 """
 
+import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import List, Optional, Tuple
@@ -142,6 +144,20 @@ class CornerAttitude(ControllerLaw):
         self.friction_compensation = bool(friction_compensation)
         self.friction = friction or WheelFriction()
         self._fixed = None  # the fixed reference for the latched yaw (no yaw reference)
+
+    def num_gains(self) -> int:
+        return 4
+
+    def gain_names(self) -> List[str]:
+        return [f.name for f in dataclasses.fields(FlGains)]
+
+    def gain_vector(self) -> np.ndarray:
+        return np.array([getattr(self.gains, n) for n in self.gain_names()])
+
+    def with_gains(self, gains) -> "CornerAttitude":
+        law = copy.copy(self)
+        law.gains = FlGains(*(float(v) for v in gains))
+        return law
 
     def extra_outputs(self):
         return (("reference_quaternion", 4),)

@@ -12,6 +12,7 @@ on the first sample to the design's (the estimators have no heading; paper 001 e
 back).
 """
 
+import copy
 import math
 from typing import List, Sequence
 
@@ -58,6 +59,24 @@ class Lqr(ControllerLaw):
             self.up0 = RotationMatrix(RollPitchYaw(self.x0[self.i_rpy])).matrix().T @ [0, 0, 1.0]
         else:
             raise LawError(f"{name}: design pivot {self.pivot!r}: LQR runs on a hinge or ball design")
+
+    def num_gains(self) -> int:
+        return int(np.size(self.design.K))
+
+    def gain_names(self) -> List[str]:
+        cols = list(self.design.state_names) + [f"integral_{self.design.state_names[i]}"
+                                                 for i in self.integrated]
+        return [f"K[{r}].{c}" for r in range(self.design.K.shape[0]) for c in cols]
+
+    def gain_vector(self) -> np.ndarray:
+        return np.concatenate([self.K_x, self.K_z], axis=1).ravel()
+
+    def with_gains(self, gains) -> "Lqr":
+        K = np.asarray(gains, float).reshape(self.design.K.shape)
+        nx = len(self.x0)
+        law = copy.copy(self)
+        law.K_x, law.K_z = np.ascontiguousarray(K[:, :nx]), np.ascontiguousarray(K[:, nx:])
+        return law
 
     def initial_internal(self):
         return np.zeros(self.ni + 2)

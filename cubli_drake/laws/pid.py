@@ -24,6 +24,7 @@ Anti-windup: an integrator stops while the output is saturated in its direction,
 each integral term is clamped to the output limit.
 """
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import List
@@ -91,6 +92,26 @@ class ParallelPid(ControllerLaw):
     def internal_states(self) -> List[int]:
         n1 = self.num_wheels + 1
         return [n1, n1 + 1, n1 + 2, n1 + 3]
+
+    GAINS = ("angle.kp", "angle.ki", "angle.kd", "wheel.kp", "wheel.ki", "wheel.kd")
+
+    def num_gains(self) -> int:
+        return len(self.GAINS)
+
+    def gain_names(self) -> List[str]:
+        return list(self.GAINS)
+
+    def gain_vector(self) -> np.ndarray:
+        g = self.gains
+        return np.array([g.angle.kp, g.angle.ki, g.angle.kd, g.wheel.kp, g.wheel.ki, g.wheel.kd])
+
+    def with_gains(self, gains) -> "ParallelPid":
+        k = [float(v) for v in gains]
+        law = copy.copy(self)
+        law.gains = ParallelPidGains(PidGains(*k[:3]), PidGains(*k[3:]), self.gains.angle_derivative,
+                                     self.gains.theta_ref)
+        law.gains.validate(self.name)
+        return law
 
     def measure(self, z, u, t):
         """(e_theta, theta_rate, e_w) of this tick."""

@@ -57,6 +57,9 @@ class JumpSupervisor(Law):
     BRAKE), ``balance_enable`` (the balance controller's gate), ``mode``, ``attempts``,
     ``target_speed`` [rad/s].
     State: [mode, mode entered at, attempts, target speed rad/s, spin sign, motor cmd].
+
+    ``triggered``: one more input ``go`` (1); LYING waits, besides the start time, for
+    ``go`` > 0.5 (a person's "jump" in ``cubli-drake play``) before SPIN_UP.
     """
 
     feedthrough = frozenset({"command"})
@@ -64,7 +67,7 @@ class JumpSupervisor(Law):
 
     def __init__(self, num_wheels: int, wheel: int, R_BM, config: JumpConfig, period: float,
                  torque_limit: float, num_brakes: int = 1, brake: int = 0,
-                 name: str = "jump_supervisor"):
+                 name: str = "jump_supervisor", triggered: bool = False):
         config.validate(name)
         self.name = name
         self.num_wheels, self.wheel = int(num_wheels), int(wheel)
@@ -74,8 +77,9 @@ class JumpSupervisor(Law):
         self.period = check_positive(name, "period", period)
         self.torque_limit = check_positive(name, "torque_limit", torque_limit, allow_inf=True)
         n = self.num_wheels
+        self.triggered = bool(triggered)
         self.inputs = ports(("quaternion", 4), ("angular_velocity", 3), ("wheel_speed", n),
-                            ("balance_torque", n))
+                            ("balance_torque", n), *((("go", 1),) if self.triggered else ()))
         self.outputs = ports(("command", n), ("brake_command", self.num_brakes), ("balance_enable", 1),
                              ("mode", 1), ("attempts", 1), ("target_speed", 1), ("spin_command", n))
 
@@ -100,7 +104,8 @@ class JumpSupervisor(Law):
         lying = abs(theta) > math.radians(c.lying_deg)
         cmd = 0.0
         if mode == LYING:
-            if lying and t >= c.start - 1e-12:
+            go = not self.triggered or scalar.value(u["go"][0]) > 0.5
+            if lying and t >= c.start - 1e-12 and go:
                 sign = -math.copysign(1.0, theta)  # the reaction presses it on the floor
                 mode, since = SPIN_UP, t
         elif mode == SPIN_UP:

@@ -58,6 +58,8 @@ STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "e
 # What every run logs (when the scenario has it); more with build(logs=...).
 DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
                 "attempts", "brake_engaged", "caught")
+# The inputs an interactive build exports (those the scenario has).
+INTERACTIVE_INPUTS = ("disturbance_torque", "controller_gains", "jump_go")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
                  "excitation", "controller_quaternion", "controller_angular_velocity",
                  "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
@@ -196,13 +198,15 @@ def controller_wheel(s: Scenario, spec: RobotSpec) -> int:
     return 0
 
 
-def scenario_controller(s: Scenario, cube: CubePlant, gated: Optional[bool] = None):
+def scenario_controller(s: Scenario, cube: CubePlant, gated: Optional[bool] = None,
+                        tunable: bool = False):
     """The scenario's controller law, as ``build`` wires it (``gated`` by a supervisor's
-    hand-over in a jump or a catch, unless given); None for ``!NoController``.  The
-    closed-loop analysis linearizes this same law."""
+    hand-over in a jump or a catch, unless given; ``tunable``: its gains from an input);
+    None for ``!NoController``.  The closed-loop analysis linearizes this same law."""
     if gated is None:
         gated = s.jump is not None or s.catch is not None
-    return make_controller(s.controller, cube, gated=gated, wheel=controller_wheel(s, cube.robot))
+    return make_controller(s.controller, cube, gated=gated, wheel=controller_wheel(s, cube.robot),
+                           tunable=tunable)
 
 
 def _period(s: Scenario, spec: RobotSpec) -> float:
@@ -220,12 +224,25 @@ def _brake_indices(spec: RobotSpec, indices: Sequence[int], where: str) -> List[
     return out
 
 
+def _exported_input(b, name: str, size: int):
+    """An input of the scenario's diagram named ``name``, as a source (a PassThrough)."""
+    from pydrake.systems.primitives import PassThrough
+
+    through = b.AddSystem(PassThrough(size))
+    through.set_name(name)
+    b.ExportInput(through.get_input_port(), name)
+    return through.get_output_port()
+
+
 def build(s: Scenario, meshcat=None, form: str = "board",
-          logs: Sequence[str] = DEFAULT_LOGS) -> ScenarioDiagram:
+          logs: Sequence[str] = DEFAULT_LOGS, interactive: bool = False) -> ScenarioDiagram:
     """The scenario's whole diagram (module docstring).  ``logs``: the signals logged at
     ``log_period`` (those the scenario has, of ``DEFAULT_LOGS`` and ``OPTIONAL_LOGS``).
     ``meshcat``: a Meshcat to draw the run in; the plant then has its geometry (a
-    SceneGraph, ``PlantConfig.for_visualizer``), which ``plant.scene_graph: false`` refuses."""
+    SceneGraph, ``PlantConfig.for_visualizer``), which ``plant.scene_graph: false`` refuses.
+    ``interactive`` (``cubli_drake.scenario.play``): the diagram exports the inputs
+    ``INTERACTIVE_INPUTS`` it has: the station's ``disturbance_torque``, the controller's
+    ``gains`` (a tunable law) and the jump supervisor's ``go`` (it waits for it)."""
     s.validate()
     where = s.source or s.name or "scenario"
     plant_config = s.plant
@@ -257,7 +274,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         imu_config=s.sensors.imu,
         encoders=estimated, brakes=commands_brakes, brake=s.brake, disturbances=list(s.disturbances),
         hold=HandHold(until=s.initial.hold_until), rocking=s.rocking, initial_state=x0,
-        period=period), form=form)
+        period=period, push_input=interactive), form=form)
     cube = station.cube
     cube.plant.SetDefaultPositions(x0[:cube.plant.num_positions()])
     b = DiagramBuilder()
@@ -286,7 +303,12 @@ def build(s: Scenario, meshcat=None, form: str = "board",
             wheel_angle, wheel_speed = "true_state.wheel_angle", "true_state.wheel_speed"
     if has_controller:
         gated = s.jump is not None or s.catch is not None
-        controller = scenario_controller(s, cube)
+        controller = scenario_controller(s, cube, tunable=interactive)
+        if interactive:
+            sources["controller_gains"] = _exported_input(b, "controller_gains", controller.num_gains())
+            inputs_extra = {"gains": "controller_gains"}
+        else:
+            inputs_extra = {}
         wheel = controller_wheel(s, spec)
         if estimated and coarse_wheel_speed(spec.encoder):
             axial = float(np.min(mass_properties(spec).wheel_axial))
@@ -300,7 +322,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         if gated:
             inputs["enable"] = ("jump_supervisor.balance_enable" if s.jump is not None
                                 else "catch_supervisor.balance_enable")
-        wiring.add(controller, **inputs)
+        wiring.add(controller, **inputs, **inputs_extra)
         signals["fallen"] = f"{controller.name}.fallen"
         if any(p.name == "reference_quaternion" for p in controller.outputs):
             signals["reference_quaternion"] = f"{controller.name}.reference_quaternion"
@@ -308,11 +330,16 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         if s.jump is not None:
             b_idx = _brake_indices(spec, [0], f"{where}: jump")[0]
             limit = torque_limit(c, spec)
+            go = {}
+            if interactive:
+                sources["jump_go"] = _exported_input(b, "jump_go", 1)
+                go = {"go": "jump_go"}
             supervisor = wiring.add(
                 JumpSupervisor(spec.num_wheels, wheel, edge_axle_frame(spec).rotation().matrix(), s.jump,
-                               c.period, limit, num_brakes=len(spec.brakes), brake=b_idx),
+                               c.period, limit, num_brakes=len(spec.brakes), brake=b_idx,
+                               triggered=interactive),
                 quaternion=q_src, angular_velocity=w_src, wheel_speed=wheel_speed,
-                balance_torque=command_src)
+                balance_torque=command_src, **go)
             command_src = "jump_supervisor.command"
             signals.update(mode="jump_supervisor.mode", attempts="jump_supervisor.attempts")
         if s.catch is not None:
@@ -334,6 +361,8 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     ports = build_wiring(b, wiring, sources, form=form)
 
     # The commands into the station.
+    if interactive:
+        b.ExportInput(station.GetInputPort("disturbance_torque"), "disturbance_torque")
     cmd_in = station.GetInputPort("wheel_torque_command")
     if command_src is not None:
         b.Connect(ports[command_src], cmd_in)

@@ -10,7 +10,9 @@ ports:
 inputs
     ``wheel_torque_command`` (n) [N m]: to the motor drivers (the plant's actuation
     directly with ``motor: false``);
-    ``brake_command`` (one per brake in the spec; > 0.5 engages), when there are brakes.
+    ``brake_command`` (one per brake in the spec; > 0.5 engages), when there are brakes;
+    ``disturbance_torque`` (3) [N m, world frame, on the body], with
+    ``StationConfig.push_input``: added to the disturbance windows.
 outputs
     ``plant_state`` ([q; v]); ``wheel_torque`` (n, the torque on the wheel joints);
     ``motor_current`` (n, A, with ``StationConfig.motor_current``, where the motor model
@@ -149,6 +151,9 @@ class StationConfig:
     brakes: bool = True  # the spec's brake pads (their servo laws and torque)
     brake: BrakeConfig = field(default_factory=BrakeConfig)
     disturbances: List[Disturbance] = field(default_factory=list)
+    # An input ``disturbance_torque`` (3, world frame, on the body), added to the
+    # disturbance windows: a live push (``cubli-drake play``).
+    push_input: bool = False
     hold: HandHold = field(default_factory=HandHold)
     rocking: Optional[HingeRocking] = None  # a prescribed hinge motion (experiments)
     # The plant state the hand holds (the run's initial state); required for a hold.
@@ -188,12 +193,12 @@ class Station:
         return len(self.brake_joints)
 
 
-def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
-    """The disturbance windows as plant generalized forces from a C++ TrajectorySource (a
-    zero-order-hold piecewise polynomial).  ``body``: hinge, the component along the axle
-    (world x); ball, the joint's velocities are the world angular velocity, so the torque
-    is its generalized force; free, the floating body's first three velocities are the
-    world angular velocity, likewise.  ``motors``: the wheel gets +tau, the body -tau."""
+def body_torque_map(cube: CubePlant) -> np.ndarray:
+    """The (nv x 3) map from a torque on the body [N m, world frame] to the plant's
+    generalized forces: on the hinge its component along the axle (world x); on the ball
+    pivot the joint's velocities are the world angular velocity, so the torque is its
+    generalized force; on the free pivot the floating body's first three velocities are
+    the world angular velocity, likewise."""
     nv = cube.plant.num_velocities()
     pivot = cube.config.pivot
     if pivot == "hinge":
@@ -202,6 +207,32 @@ def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
         s = (cube.pivot_joint.velocity_start() if pivot == "ball"
              else cube.body.floating_velocities_start_in_v())
         rows, axes = [s, s + 1, s + 2], np.eye(3)
+    M = np.zeros((nv, 3))
+    M[rows] = axes
+    return M
+
+
+def _push_input(builder, cube: CubePlant):
+    """The ``disturbance_torque`` input (3, a torque on the body [N m, world frame]) as
+    plant generalized forces: a C++ MatrixGain of ``body_torque_map``, the same map as the
+    ``body`` disturbance windows."""
+    from pydrake.systems.primitives import MatrixGain
+
+    gain = builder.AddSystem(MatrixGain(body_torque_map(cube)))
+    gain.set_name("disturbance_torque")
+    builder.ExportInput(gain.get_input_port(), "disturbance_torque")
+    return gain.get_output_port()
+
+
+def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
+    """The disturbance windows as plant generalized forces from a C++ TrajectorySource (a
+    zero-order-hold piecewise polynomial).  ``body``: hinge, the component along the axle
+    (world x); ball, the joint's velocities are the world angular velocity, so the torque
+    is its generalized force; free, the floating body's first three velocities are the
+    world angular velocity, likewise (``body_torque_map``).  ``motors``: the wheel gets
+    +tau, the body -tau."""
+    nv = cube.plant.num_velocities()
+    body = body_torque_map(cube)
     wheel_v = [j.velocity_start() for j in cube.wheel_joints]
 
     def force(d):
@@ -211,7 +242,7 @@ def _disturbance_source(builder, cube: CubePlant, windows: List[Disturbance]):
             for v, tau in zip(wheel_v, torque):
                 f[v] += tau
         else:
-            f[rows] += axes @ torque
+            f += body @ torque
         return f
 
     # Breakpoints at every window edge; the force on each interval is the sum of the
@@ -392,6 +423,8 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
     # The environment: disturbances and the hand.
     if config.disturbances:
         forces.append(_disturbance_source(b, cube, config.disturbances))
+    if config.push_input:
+        forces.append(_push_input(b, cube))
     if config.hold.until > 0:
         if config.initial_state is None:
             raise StationError("hand hold: StationConfig.initial_state (the pose it holds) is not set")
