@@ -450,10 +450,9 @@ def cmd_play(args) -> int:
     scenario = load(args)
     meshcat = _start_meshcat(args)
     session = PlaySession(scenario, meshcat)
-    if not args.json:
-        print(f"[play] {scenario.name}: open {meshcat.web_url()}; buttons Push (Space), Reset (R), "
-              f"Stop (Escape){', Jump (J)' if session.sd.supervisor is not None else ''}; "
-              "Ctrl-C here also stops", file=sys.stderr, flush=True)
+    print(f"[play] {scenario.name}: open {meshcat.web_url()}; buttons Push (Space), Reset (R), "
+          f"Stop (Escape){', Jump (J)' if session.sd.supervisor is not None else ''}; "
+          "Ctrl-C here also stops", file=sys.stderr, flush=True)
     session.run(args.play_duration, realtime=True)
     summary = {"scenario": scenario.name, "played_s": session.played, "pushes": session.push_count,
                "gains": dict(zip(session.sd.controller.gain_names(), session.gains.tolist())),

@@ -3,8 +3,11 @@ API (a button click as the browser sends it, a slider by ``SetSliderValue``), th
 run in-process without real time, and the response checked against physics and the
 laws' closed forms."""
 
+import json
 import math
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -29,7 +32,7 @@ from cubli_drake.scenario.play import (
     PlaySession,
     wheel_readout,
 )
-from cubli_drake.scenario.schema import diagrams_dir, load_scenario
+from cubli_drake.scenario.schema import ScenarioError, diagrams_dir, load_scenario
 from cubli_drake.viz.meshcat import start_meshcat
 
 SHIPPED = sorted(p.stem for p in diagrams_dir().glob("*.yaml"))
@@ -247,16 +250,11 @@ def test_stop_ends_the_loop_and_real_time_is_real(meshcat):
 
 
 def _cli(*args):
-    import subprocess
-    import sys
-
     return subprocess.run([sys.executable, "-m", "cubli_drake", "play", *args],
                           capture_output=True, text=True, timeout=300)
 
 
-def test_the_play_command_runs_in_real_time_and_refuses_bad_input():
-    import json
-
+def test_the_play_command_runs_in_real_time_stops_on_ctrl_c_and_refuses_bad_input():
     start = time.monotonic()
     proc = _cli("cube1d_edge_lqr", "--duration", "0.5", "--json")
     assert proc.returncode == 0, proc.stderr
@@ -267,8 +265,71 @@ def test_the_play_command_runs_in_real_time_and_refuses_bad_input():
     assert "http://localhost:" in proc.stderr  # the page to open, on localhost
     bad = _cli("cube1d_edge_lqr", "--duration", "-1")
     assert bad.returncode == 2 and "--duration '-1': must be a positive number of seconds" in bad.stderr
-    none = _cli("cube1d_edge_lqr", "--set", "controller=!NoController {}", "--duration", "0.1")
-    assert none.returncode == 2
-    assert none.stderr.strip().splitlines()[-1] == (
-        f"cubli-drake play: error: {diagrams_dir() / 'cube1d_edge_lqr.yaml'}: controller: "
-        "!NoController: nothing to play with (play needs a balancing controller)")
+    # Ctrl-C: the loop stops, the final readout is printed, exit code 0
+    proc = subprocess.Popen([sys.executable, "-m", "cubli_drake", "play", "cube1d_balance_pid", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        while "[play]" not in (line := proc.stderr.readline()) and line:
+            pass
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    out = json.loads(out)
+    assert out["played_s"] == pytest.approx(out["t_s"]) and 0.5 < out["played_s"] < 30
+    assert out["mode"] == "balancing"
+
+
+def test_play_refuses_a_scenario_without_a_controller(meshcat):
+    s = load_scenario(diagrams_dir() / "cube1d_edge_lqr.yaml")
+    s.controller = kinds.NoController()
+    with pytest.raises(ScenarioError, match=r"cube1d_edge_lqr.yaml: controller: !NoController: "
+                                            r"nothing to play with"):
+        PlaySession(s, meshcat)
+
+
+@pytest.mark.parametrize("name", ["cube1d_balance_pid", "cubli_eth_corner_lqr", "cubli_usp_corner_fl"])
+def test_a_tunable_law_with_other_gains_ticks_as_the_law_built_with_them(name):
+    """One path: the tunable law fed the gain vector of another config ticks exactly as
+    the law the factory builds from that config (PID, corner LQR with a redesigned K,
+    feedback linearization with another omega_n), over ticks from random inputs."""
+    import copy
+
+    from cubli_drake.scenario.builder import build, scenario_controller
+
+    s = load_scenario(diagrams_dir() / f"{name}.yaml")
+    cube = build(s).cube
+    other = copy.deepcopy(s)
+    c = other.controller
+    if isinstance(c, kinds.Pid):
+        c.gains.angle.kp *= 1.3
+        c.gains.wheel.ki *= 0.5
+    elif isinstance(c, kinds.Lqr):
+        c.weights.max_tilt *= 2.0
+    else:
+        c.omega_n = 11.0
+    tunable = scenario_controller(s, cube, tunable=True)
+    reference = scenario_controller(other, cube)
+    gains = reference.gain_vector()
+    assert not np.allclose(gains, scenario_controller(s, cube).gain_vector())
+    rng = np.random.default_rng(0)
+    x_t = tunable.initial_state()
+    x_r = reference.initial_state()
+    from cubli_drake.model.plant import equilibrium_pose
+
+    # the target pose's R_WB, as an estimator would report it
+    q_up = equilibrium_pose(cube, s.target_equilibrium()).rotation().ToQuaternion().wxyz()
+    for k in range(20):
+        t = 1.0 + k * tunable.period
+        dq = rng.normal(scale=0.01, size=4)
+        u = {"quaternion": q_up + dq, "angular_velocity": rng.normal(scale=0.1, size=3),
+             "wheel_angle": rng.normal(size=tunable.num_wheels),
+             "wheel_speed": rng.normal(scale=10.0, size=tunable.num_wheels)}
+        if tunable.gated:
+            u["enable"] = np.ones(1)
+        x_r = reference.update(x_r, u, t)
+        x_t = tunable.update(x_t, {**u, "gains": gains}, t)
+        np.testing.assert_array_equal(x_t, x_r)
+    assert np.any(x_t[:tunable.num_wheels] != 0.0)

@@ -150,6 +150,7 @@ class PlaySession:
         self.stopped = False
         self.played = 0.0  # simulated seconds played (resets included)
         self._push_end: Optional[float] = None
+        self._frame_start: Optional[float] = None  # the time a step started, during one
         self._go = 0.0
         self._add_controls()
         self._fix_inputs()
@@ -258,14 +259,16 @@ class PlaySession:
     # ------------------------------------------------------------------ the loop
     def step(self, dt: float = FRAME) -> None:
         """Advance ``dt`` simulated seconds (ending a push's window exactly on time)."""
-        t1 = self.context.get_time() + dt
+        self._frame_start = self.context.get_time()
+        t1 = self._frame_start + dt
         if self._push_end is not None and self._push_end <= t1 + 1e-9:
             self.simulator.AdvanceTo(self._push_end)
             t1 = max(t1, self._push_end)
             self._push_end = None
             self._fix_inputs()
         self.simulator.AdvanceTo(t1)
-        self.played += dt
+        self.played += self.context.get_time() - self._frame_start
+        self._frame_start = None
         self.update_readout()
 
     def run(self, duration: Optional[float] = None, realtime: bool = True) -> None:
@@ -283,6 +286,9 @@ class PlaySession:
         except KeyboardInterrupt as e:  # Ctrl-C stops; a SIGTERM (a subclass) goes on up
             if type(e) is not KeyboardInterrupt:
                 raise
+            if self._frame_start is not None:  # the part of the frame played
+                self.played += self.context.get_time() - self._frame_start
+                self._frame_start = None
             self.stopped = True
 
     # --------------------------------------------------------------- the readout
