@@ -93,7 +93,7 @@ def test_the_play_page_has_its_controls_and_shows_the_cube(tmp_path):
     session = play.PlaySession(load_scenario(diagrams_dir() / "cube1d_jump_balance.yaml"), meshcat)
     session.run(0.5, realtime=False)
     labels = [play.PUSH, play.RESET, play.STOP, play.JUMP, play.PUSH_IMPULSE, play.PUSH_DIRECTION,
-              play.TILT, play.wheel_readout(0), play.MODE] + [k.label for k in session.knobs]
+              play.TILT, play.wheel_readout(0), play.mode_readout("lying")] + [k.label for k in session.knobs]
     assert any(label.startswith("PID") for label in labels)
     dom = _chromium(meshcat.web_url(), tmp_path, "dom").read_text()
     missing = [label for label in labels if label not in dom]

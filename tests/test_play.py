@@ -30,6 +30,7 @@ from cubli_drake.scenario.play import (
     STOP,
     TILT,
     PlaySession,
+    mode_readout,
     wheel_readout,
 )
 from cubli_drake.scenario.schema import ScenarioError, diagrams_dir, load_scenario
@@ -130,9 +131,11 @@ def test_a_push_tilts_the_cube_and_it_recovers_and_reset_restores_it(meshcat):
     tolerance = p.scenario.balance_tolerance_deg
     assert after["tilt_deg"] < tolerance and after["mode"] == "balancing", after
     # Reset: time 0, the scenario's initial state, and the same first 2 s again, bit for bit
+    assert meshcat.HasPath("/cubli/trail")
     click(meshcat, RESET)
     p.poll()
     assert p.context.get_time() == 0.0
+    assert not meshcat.HasPath("/cubli/trail")  # the old trail is gone
     np.testing.assert_array_equal(p.sd.cube.plant.GetPositionsAndVelocities(p._plant_context),
                                   p.sd.initial_state)
     p.run(2.0, realtime=False)
@@ -223,6 +226,8 @@ def test_the_jump_button_starts_the_supervisor_by_its_own_rule(meshcat):
     assert p.lying
     p.run(0.2, realtime=False)
     assert p.readout()["mode_index"] == SPIN_UP
+    assert mode_readout("spin_up") in meshcat.GetButtonNames()
+    assert mode_readout("lying") not in meshcat.GetButtonNames()
     p.run(1.0, realtime=False)
     assert abs(p.readout()["wheel_speed_rpm"][0]) > 100.0
     assert meshcat.GetSliderValue(wheel_readout(0)) == pytest.approx(p.readout()["wheel_speed_rpm"][0], abs=1)

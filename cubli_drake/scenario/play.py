@@ -19,8 +19,10 @@ that drive them, polled between simulator steps:
   one path every run takes) and fed as its ``gains`` vector into the tunable law's
   ``gains`` input: PID, the six gains; LQR, the Bryson weights (the design is redone);
   feedback linearization and Euler PD, eq. (134)'s omega_n, zeta and alpha (paper 003).
-- Readouts (sliders the loop sets every frame): the tilt from the target equilibrium,
-  each wheel's speed, and the jump supervisor's mode (else the controller's fall latch).
+- Readouts: sliders the loop sets every frame for the tilt from the target equilibrium
+  and each wheel's speed; a button whose label names the jump supervisor's mode (else
+  ``balancing`` or ``fallen``, the controller's fall latch), relabelled when it changes
+  (Meshcat has no text element).
 
 ``run(duration, realtime)`` advances ``FRAME`` seconds at a time with
 ``Simulator.set_target_realtime_rate(1)`` (``realtime=False``: as fast as it goes, for
@@ -52,12 +54,15 @@ DEFAULT_KICK = 1.0  # rad/s: the default push changes the tilt rate by about thi
 PUSH, RESET, STOP, JUMP = "Push", "Reset", "Stop", "Jump"
 PUSH_IMPULSE, PUSH_DIRECTION = "push impulse [mN m s]", "push direction [deg]"
 TILT = "readout: tilt [deg]"
-MODE = "readout: mode (" + ", ".join(f"{i} {n}" for i, n in enumerate(MODE_NAMES)) + ")"
-FALLEN = "readout: fallen (0 no, 1 yes)"
 
 
 def wheel_readout(i: int) -> str:
     return f"readout: wheel {i} [rpm]"
+
+
+def mode_readout(mode: str) -> str:
+    """The label of the mode's readout (a button that only shows text)."""
+    return f"readout: mode {mode}"
 
 
 @dataclass(frozen=True)
@@ -149,7 +154,8 @@ class PlaySession:
         self.push_count = 0
         self.stopped = False
         self.played = 0.0  # simulated seconds played (resets included)
-        self._push_end: Optional[float] = None
+        self._push_end: Optional[float] = None  # the end of a push's window, during one
+        self._push_torque = np.zeros(3)
         self._frame_start: Optional[float] = None  # the time a step started, during one
         self._go = 0.0
         self._add_controls()
@@ -187,11 +193,12 @@ class PlaySession:
         m.AddSlider(TILT, 0.0, 180.0, 0.01, 0.0)
         for i in range(len(self.sd.cube.wheel_joints)):
             m.AddSlider(wheel_readout(i), -10000.0, 10000.0, 1.0, 0.0)
-        m.AddSlider(MODE if self._has_jump else FALLEN, 0.0, len(MODE_NAMES) - 1.0, 1.0, 0.0)
+        self._mode_label = None
 
-    def _fix_inputs(self, torque=None) -> None:
+    def _fix_inputs(self) -> None:
         d, ctx = self.diagram, self.context
-        d.GetInputPort("disturbance_torque").FixValue(ctx, np.zeros(3) if torque is None else torque)
+        push = self._push_torque if self._push_end is not None else np.zeros(3)
+        d.GetInputPort("disturbance_torque").FixValue(ctx, push)
         d.GetInputPort("controller_gains").FixValue(ctx, self.gains)
         if self._has_jump:
             d.GetInputPort("jump_go").FixValue(ctx, np.array([self._go]))
@@ -246,7 +253,8 @@ class PlaySession:
         if self._clicked(PUSH):
             self.push_count += 1
             self._push_end = self.context.get_time() + PUSH_DURATION
-            self._fix_inputs(self.push_torque())
+            self._push_torque = self.push_torque()
+            self._fix_inputs()
 
     def reset(self) -> None:
         """The scenario's initial state and time, and Drake's Initialize; the jump waits
@@ -254,6 +262,8 @@ class PlaySession:
         self.context.SetTimeStateAndParametersFrom(self._initial)
         self._go, self._push_end = 0.0, None
         self._fix_inputs()
+        if self.diagram.HasSubsystemNamed("meshcat_extras"):
+            self.diagram.GetSubsystemByName("meshcat_extras").clear_trail()
         self.simulator.Initialize()
 
     # ------------------------------------------------------------------ the loop
@@ -316,7 +326,12 @@ class PlaySession:
         m.SetSliderValue(TILT, r["tilt_deg"])
         for i, w in enumerate(r["wheel_speed_rpm"]):
             m.SetSliderValue(wheel_readout(i), w)
-        m.SetSliderValue(MODE if self._has_jump else FALLEN, r["mode_index"])
+        label = mode_readout(r["mode"])
+        if label != self._mode_label:
+            if self._mode_label is not None:
+                m.DeleteButton(self._mode_label)
+            m.AddButton(label)
+            self._mode_label = label
         return r
 
     @property

@@ -77,6 +77,11 @@ class MeshcatExtras(LeafSystem):
             self._pad = plant.GetFrameByName(pad, cube.model)
         self.DeclarePeriodicPublishEvent(1.0 / rate, 0.0, self._publish)
 
+    def clear_trail(self) -> None:
+        """Forget the trail (a run restarted from its initial state)."""
+        self._trail = []
+        self._meshcat.Delete(TRAIL_PATH)
+
     def _record(self, t, path, X=None, color=None):
         """Set it live, and also into the recording when one is running."""
         m = self._meshcat
