@@ -75,18 +75,24 @@ def momentum(p: PlaySession):
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_every_shipped_scenario_plays_and_a_push_is_its_impulse(meshcat, name):
-    """Every shipped scenario plays; balancing on the hinge or ball a push changes the
-    angular momentum about the pivot by its impulse (the axle's component on the hinge),
-    plus gravity's torque impulse (trapezoid per plant step), to 0.5 %: the push goes into
-    the plant through the station's input, in full, for PUSH_DURATION, then stops."""
+    """Every shipped scenario plays (a jump's button starts it).  Balancing on the hinge
+    or ball, a push changes the angular momentum about the pivot by its impulse (the
+    axle's component on the hinge), plus gravity's torque impulse (trapezoid per plant
+    step), to 0.5 %: the push goes into the plant through the station's input, in full,
+    for PUSH_DURATION, then stops."""
     p = session(meshcat, name)
     p.run(1.2, realtime=False)  # past every hand hold (1 s)
     r = p.readout()
     assert np.isfinite(r["tilt_deg"]) and len(r["wheel_speed_rpm"]) == len(p.sd.cube.wheel_joints)
     assert meshcat.GetSliderValue(TILT) == pytest.approx(r["tilt_deg"], abs=0.01)
     pivot = p.sd.cube.config.pivot
-    if pivot == "free" or p.sd.supervisor is not None:
-        return  # lying: the ground's contact or the hinge's limit pushes back
+    if p.sd.supervisor is not None:  # past its start, lying until the button
+        assert p.lying
+        click(meshcat, JUMP)
+        p.run(0.1, realtime=False)
+        assert p.readout()["mode_index"] == SPIN_UP
+        return  # lying, the ground's contact or the hinge's limit pushes back: no push check
+    assert pivot != "free"
     meshcat.SetSliderValue(PUSH_DIRECTION, 30.0)
     T = p.push_torque()
     J = T * PUSH_DURATION
