@@ -58,8 +58,6 @@ STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "e
 # What every run logs (when the scenario has it); more with build(logs=...).
 DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
                 "attempts", "brake_engaged", "caught")
-# The inputs an interactive build exports (those the scenario has).
-INTERACTIVE_INPUTS = ("disturbance_torque", "controller_gains", "jump_go")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
                  "excitation", "controller_quaternion", "controller_angular_velocity",
                  "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
@@ -241,8 +239,8 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     ``meshcat``: a Meshcat to draw the run in; the plant then has its geometry (a
     SceneGraph, ``PlantConfig.for_visualizer``), which ``plant.scene_graph: false`` refuses.
     ``interactive`` (``cubli_drake.scenario.play``): the diagram exports the inputs
-    ``INTERACTIVE_INPUTS`` it has: the station's ``disturbance_torque``, the controller's
-    ``gains`` (a tunable law) and the jump supervisor's ``go`` (it waits for it)."""
+    ``disturbance_torque`` (the station's), ``controller_gains`` (the tunable law's
+    ``gains``) and, with a jump, ``jump_go`` (the supervisor's ``go``: it waits for it)."""
     s.validate()
     where = s.source or s.name or "scenario"
     plant_config = s.plant
