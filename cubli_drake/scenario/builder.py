@@ -19,6 +19,7 @@ velocities and the SimulatorConfig.  A diagram run by hand needs
 initial velocities.
 """
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence
@@ -37,6 +38,7 @@ from ..control import config as kinds
 from ..control.factory import add_estimator, make_controller, torque_limit
 from ..laws.encoder import WheelSpeedObserver, coarse_wheel_speed
 from ..laws.excitation import TableExcitation
+from ..laws.chain import ChainSupervisor
 from ..laws.supervisor import CatchSupervisor, JumpSupervisor
 from ..model import physics
 from ..model.plant import (
@@ -50,6 +52,7 @@ from ..model.plant import (
     set_equilibrium,
 )
 from ..model.robot import RobotSpec, load_robot
+from ..model.stage_design import stage_spin_up
 from ..station.station import HandHold, Station, StationConfig, make_station
 from ..systems.wiring import Wiring, build_wiring
 from .schema import Scenario, ScenarioError
@@ -57,7 +60,7 @@ from .schema import Scenario, ScenarioError
 STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "encoder.speed")
 # What every run logs (when the scenario has it); more with build(logs=...).
 DEFAULT_LOGS = ("plant_state", "torque", "command", "fallen", "estimated_quaternion", "mode",
-                "attempts", "brake_engaged", "caught")
+                "attempts", "brake_engaged", "caught", "corner_attempts")
 OPTIONAL_LOGS = ("estimated_angular_velocity", "measured_wheel_speed", "motor_current",
                  "excitation", "controller_quaternion", "controller_angular_velocity",
                  "gyro_bias_estimate", "invalid_count", "imu_bias", "reference_quaternion")
@@ -220,6 +223,36 @@ def _brake_indices(spec: RobotSpec, indices: Sequence[int], where: str) -> List[
     return out
 
 
+def _add_chain(wiring: Wiring, s: Scenario, cube: CubePlant, c, inputs: dict, edge_torque: str,
+               where: str) -> ChainSupervisor:
+    """The whole jump-up (``cubli_drake.laws.chain``): the corner LQR (gated, on the same
+    estimate as the edge controller) and the chain supervisor around the jump supervisor.
+    The spin-up speeds are the plant's stage thresholds (``model.stage_design``) times the
+    ``corner`` block's factors."""
+    spec = cube.robot
+    k = s.corner
+    corner_law = make_controller(kinds.Lqr(balance="corner", period=c.period,
+                                           fall_limit_deg=k.lqr_fall_deg),
+                                 cube, gated=True, name="controller_corner")
+    wiring.add(corner_law, **dict(inputs, enable="chain_supervisor.corner_enable"))
+    jump_config = copy.copy(s.jump)
+    if k.edge_speed_factor > 0:
+        jump_config.target_speed_rpm = stage_spin_up(spec, "edge").speed * k.edge_speed_factor * 60 / (2 * math.pi)
+    b_idx = _brake_indices(spec, [0], f"{where}: jump")[0]
+    _brake_indices(spec, k.brakes, f"{where}: corner")
+    jump = JumpSupervisor(spec.num_wheels, controller_wheel(s, spec), edge_axle_frame(spec).rotation().matrix(),
+                          jump_config, c.period, torque_limit(c, spec), num_brakes=len(spec.brakes),
+                          brake=b_idx)
+    up = {name: equilibrium_pose(cube, name).rotation().matrix().T @ [0.0, 0.0, 1.0]
+          for name in ("edge", "corner")}
+    faces = [np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])]  # z = 0 or y = 0 face down
+    speeds = stage_spin_up(spec, "corner").wheel_speeds * k.speed_factor
+    return wiring.add(ChainSupervisor(jump, k, speeds, up["edge"], up["corner"], faces),
+                      quaternion=inputs["quaternion"], angular_velocity=inputs["angular_velocity"],
+                      wheel_speed=inputs["wheel_speed"], edge_torque=edge_torque,
+                      corner_torque=f"{corner_law.name}.torque")
+
+
 def build(s: Scenario, meshcat=None, form: str = "board",
           logs: Sequence[str] = DEFAULT_LOGS) -> ScenarioDiagram:
     """The scenario's whole diagram (module docstring).  ``logs``: the signals logged at
@@ -300,12 +333,19 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         if gated:
             inputs["enable"] = ("jump_supervisor.balance_enable" if s.jump is not None
                                 else "catch_supervisor.balance_enable")
+            if s.corner is not None:
+                inputs["enable"] = "chain_supervisor.edge_enable"
         wiring.add(controller, **inputs)
         signals["fallen"] = f"{controller.name}.fallen"
         if any(p.name == "reference_quaternion" for p in controller.outputs):
             signals["reference_quaternion"] = f"{controller.name}.reference_quaternion"
         command_src = f"{controller.name}.torque"
-        if s.jump is not None:
+        if s.jump is not None and s.corner is not None:
+            supervisor = _add_chain(wiring, s, cube, c, inputs, command_src, where)
+            command_src = "chain_supervisor.command"
+            signals.update(mode="chain_supervisor.mode", attempts="chain_supervisor.attempts",
+                           corner_attempts="chain_supervisor.corner_attempts")
+        elif s.jump is not None:
             b_idx = _brake_indices(spec, [0], f"{where}: jump")[0]
             limit = torque_limit(c, spec)
             supervisor = wiring.add(
@@ -343,7 +383,9 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         b.Connect(zero.get_output_port(), cmd_in)
     if station.num_brakes and commands_brakes:
         brake_in = station.GetInputPort("brake_command")
-        if s.jump is not None:
+        if s.corner is not None:
+            b.Connect(ports["chain_supervisor.brake_command"], brake_in)
+        elif s.jump is not None:
             b.Connect(ports["jump_supervisor.brake_command"], brake_in)
         elif s.catch is not None:
             b.Connect(ports["catch_supervisor.brake_command"], brake_in)

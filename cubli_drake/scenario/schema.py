@@ -31,6 +31,7 @@ from ..control.config import Controller, Estimator
 from ..laws.base import LawError
 from ..laws.brake import BrakeConfig
 from ..laws.imu import ImuConfig
+from ..laws.chain import CornerConfig
 from ..laws.supervisor import JumpConfig
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from ..model.robot import ROBOT_IDS, shipped_dir
@@ -118,6 +119,9 @@ class Scenario:
     # Jump-up (paper 000 sections 3.5 and 4): a supervisor spins the wheel up, brakes, and
     # hands the robot to the balance controller when it arrives.  Absent: no jump.
     jump: Optional[JumpConfig] = None
+    # With a jump on the free pivot: on from the edge to the corner (paper 001 Fig. 2b), one
+    # supervisor for the whole chain (cubli_drake.laws.chain).  Absent: the jump ends on the edge.
+    corner: Optional[CornerConfig] = None
     brake_test: Optional[BrakeTest] = None
     catch: Optional[Catch] = None
     excitation: Optional[Excitation] = None
@@ -137,7 +141,10 @@ class Scenario:
 
     def target_equilibrium(self) -> str:
         """Where the robot should end: on its edge after a jump (upright on the hinge), at
-        the catch's equilibrium after a catch, else where it started."""
+        the catch's equilibrium after a catch, else where it started; on the corner after
+        the whole chain (``corner``)."""
+        if self.jump is not None and self.corner is not None:
+            return "corner"
         if self.jump is not None:
             return "edge" if self.plant.pivot == "free" else "upright"
         if self.catch is not None:
@@ -245,6 +252,17 @@ def validate(s: Scenario) -> None:
             raise _bad(where, "plant.pivot (a jump from a face to an edge)", pivot, ("hinge", "free"))
         if not isinstance(c, (kinds.Pid, kinds.Lqr)):
             raise _bad(where, "controller (the jump's balance controller)", type(c).__name__, ("!Pid", "!Lqr"))
+    if s.corner is not None:
+        try:
+            s.corner.validate("corner")
+        except LawError as e:
+            raise ScenarioError(f"{where}: {e}") from None
+        if s.jump is None or pivot != "free":
+            raise ScenarioError(f"{where}: corner: the edge-to-corner stage follows a jump (jump:) "
+                                f"on the free pivot, got jump: {s.jump!r}, plant.pivot: {pivot!r}")
+        if not (isinstance(c, kinds.Lqr) and c.balance == "edge"):
+            raise _bad(where, "controller (the chain's edge controller)", type(c).__name__,
+                       ("!Lqr {balance: edge}",))
     if s.catch is not None:
         if s.catch.equilibrium not in EQUILIBRIA[pivot]:
             raise _bad(where, "catch.equilibrium", s.catch.equilibrium, EQUILIBRIA[pivot])

@@ -20,7 +20,9 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from ..laws.supervisor import BALANCE, BRAKE, MODE_NAMES, STOPPED
+from ..laws.chain import CHAIN_MODE_NAMES as MODE_NAMES
+from ..laws.chain import CORNER_BALANCE
+from ..laws.supervisor import BALANCE, BRAKE, STOPPED
 from ..model.plant import equilibrium_pose
 from ..model.rotations import tilt_error
 from .schema import Scenario
@@ -99,6 +101,8 @@ def jump_summary(times, mode, attempts) -> dict:
         "brake_time_s": brake_t[-1] if brake_t else None,
         "capture_time_s": balance_t[-1] if balance_t else None,
         "attempts": int(attempts[-1]) + 1 if len(attempts) else 0,
+        # the whole chain (cubli_drake.laws.chain): ended balancing on the corner
+        "reached_corner": bool(seq) and seq[-1][0] == MODE_NAMES[CORNER_BALANCE],
     }
 
 
