@@ -2,8 +2,10 @@
 
 Paper 001 section I and Fig. 2: lying on a face, the Cubli jumps up to an edge by braking
 a spinning wheel and balances there (Fig. 2a); from balancing on the edge it spins two
-more wheels and brakes them to rise onto a corner and balance there (Fig. 2b).  Paper 001
-describes the moves, not the firmware; the supervisor below is ours, built on paper 000's
+more wheels and brakes them to rise onto a corner and balance there (Fig. 2b).  Section V:
+the six-accelerometer tilt estimate works during the jump too, and "state information
+during the jump up phase is needed in order to trigger the switch to balancing mode"; the
+transitions below read that estimate.  Paper 001 describes the moves, not the firmware; the supervisor below is ours, built on paper 000's
 jump supervisor (sections 3.5, 4.1-4.2, Figs. 13-14), which it runs unchanged for the
 face-to-edge part (``cubli_drake.laws.supervisor.JumpSupervisor``: its state is the first
 six entries of this law's state).  It ticks at the controller period.
@@ -38,9 +40,9 @@ in the body and its value at the edge pose, likewise "corner tilt"):
 - FALLING: the corner controller off, the edge controller on (it balances about the edge
   while the cube drops toward it).  Edge tilt below ``ready_deg`` -> BALANCE (on the edge
   again, and from there to the corner, counting a corner retry); at rest (rate below
-  ``ready_rate`` for ``settle_time``) on a face beside the edge -> the jump's FAILED (a
-  new jump from the face, the jump's own retries); anywhere else for ``stop_time`` ->
-  STOPPED.
+  ``ready_rate`` for ``settle_time``) on a face beside the edge -> LYING (a new jump from
+  the face at the same speed, counted against the jump's ``retries``; none left:
+  STOPPED); anywhere else for ``stop_time`` -> STOPPED.
 - STOPPED: every brake commanded, every torque zero, both controllers off (a safe stop).
 """
 
@@ -216,8 +218,11 @@ class ChainSupervisor(Law):
                 mode, since, tries, factor = self._retry(tries, factor, t)
                 xj[0], xj[1] = float(mode), t
             elif t - since > c.settle_time and still and self.on_jump_face(up):
-                mode, since = FAILED, t  # on a face: the jump supervisor starts again
-                xj[0], xj[1] = float(FAILED), t
+                # On a face: a new jump, at the same speed (this was a push, not a jump
+                # too slow), counted against the jump's retries.
+                mode = LYING if xj[2] < self.jump.config.retries else STOPPED
+                since = t
+                xj[0], xj[1], xj[2] = float(mode), t, xj[2] + (mode == LYING)
             elif t - since > c.stop_time:
                 mode, since = STOPPED, t
                 xj[0], xj[1] = float(STOPPED), t

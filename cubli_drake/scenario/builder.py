@@ -29,6 +29,7 @@ from pydrake.common import RandomGenerator
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
@@ -115,10 +116,20 @@ class ScenarioDiagram:
         return self.station.cube
 
     def set_initial_state(self, root_context) -> None:
-        """The scenario's initial plant state (after ``SetRandomContext``, which resets it)."""
+        """The scenario's initial plant state (after ``SetRandomContext``, which resets it),
+        and its ``perturbation`` of the plant's masses and inertias (context parameters)."""
         plant = self.cube.plant
-        plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(root_context),
-                                        self.initial_state)
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        plant.SetPositionsAndVelocities(plant_context, self.initial_state)
+        p = self.scenario.perturbation
+        if p is not None:
+            for index in plant.GetBodyIndices(self.cube.model):
+                body = plant.get_body(index)
+                M = body.CalcSpatialInertiaInBodyFrame(plant_context)
+                I_cm = M.Shift(M.get_com()).CalcRotationalInertia()  # about the centre of mass
+                body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia.MakeFromCentralInertia(
+                    M.get_mass() * p.mass_scale, M.get_com(),
+                    I_cm * (p.mass_scale * p.inertia_scale)))
 
     def simulator(self, initialize: bool = True) -> Simulator:
         """A Simulator for the diagram with the scenario's SimulatorConfig, seed and

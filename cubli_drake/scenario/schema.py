@@ -88,6 +88,18 @@ class Catch:
 
 
 @dataclass
+class Perturbation:
+    """The plant (the truth) off its nominal values, for robustness runs: every robot
+    body's mass times ``mass_scale`` (its inertia with it, as a density change) and its
+    rotational inertia about its centre of mass further times ``inertia_scale``.  The
+    designs (controllers, spin-up speeds) keep the nominal robot.  Brake strength:
+    ``brake.friction_torque``."""
+
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+
+
+@dataclass
 class Excitation:
     """A periodic excitation added to the controller's command on one wheel (paper 001
     section IV's multisine, ``cubli_drake.analysis.sysid``): ``gain * samples[k]`` held
@@ -122,6 +134,7 @@ class Scenario:
     # With a jump on the free pivot: on from the edge to the corner (paper 001 Fig. 2b), one
     # supervisor for the whole chain (cubli_drake.laws.chain).  Absent: the jump ends on the edge.
     corner: Optional[CornerConfig] = None
+    perturbation: Optional[Perturbation] = None
     brake_test: Optional[BrakeTest] = None
     catch: Optional[Catch] = None
     excitation: Optional[Excitation] = None
@@ -263,6 +276,11 @@ def validate(s: Scenario) -> None:
         if not (isinstance(c, kinds.Lqr) and c.balance == "edge"):
             raise _bad(where, "controller (the chain's edge controller)", type(c).__name__,
                        ("!Lqr {balance: edge}",))
+    if s.perturbation is not None:
+        for key in ("mass_scale", "inertia_scale"):
+            v = getattr(s.perturbation, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ScenarioError(f"{where}: perturbation.{key}: {v!r} must be a positive number")
     if s.catch is not None:
         if s.catch.equilibrium not in EQUILIBRIA[pivot]:
             raise _bad(where, "catch.equilibrium", s.catch.equilibrium, EQUILIBRIA[pivot])

@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 
 RPM = 60.0 / (2 * math.pi)
-MODE_COLORS = ("0.95", "#fde2c8", "#f8b4b4", "#d7e8fb", "#d9f2d9", "#eeeeee", "#dddddd")
+MODE_COLORS = ("0.95", "#fde2c8", "#f8b4b4", "#d7e8fb", "#d9f2d9", "#eeeeee", "#dddddd",
+               # the chain's corner stage (cubli_drake.laws.chain)
+               "#fcd9a8", "#f4a3a3", "#bfe6bf", "#e6d3f5")
 
 
 def plot_response(result, path: Path, title: str = "") -> Path:
@@ -20,7 +22,7 @@ def plot_response(result, path: Path, title: str = "") -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..laws.supervisor import MODE_NAMES
+    from ..laws.chain import CHAIN_MODE_NAMES as MODE_NAMES
 
     t = result.times
     tilt = np.degrees(result.tilt)
