@@ -24,7 +24,7 @@ CHAIN = ["lying", "spin_up", "brake", "flight", "balance", "corner_spin_up", "co
 
 def _uniform_cube(m=1.0, L=0.15):
     """A solid cube's mass properties about its corner O (Drake's SpatialInertia)."""
-    M = SpatialInertia.SolidCubeWithMass(m, L).Shift(-np.full(3, L / 2))  # about O
+    M = SpatialInertia.SolidBoxWithMass(m, L, L, L).Shift(-np.full(3, L / 2))  # about O
     return M.CalcRotationalInertia().CopyToFullMatrix3(), np.full(3, L / 2)
 
 
@@ -43,10 +43,10 @@ def test_corner_threshold_of_a_uniform_cube_against_its_closed_form():
     assert r.omega == pytest.approx(math.sqrt(2 * dU / Ia), rel=1e-12)
     np.testing.assert_allclose(r.wheel_speeds, [0.0, -h / math.sqrt(2) / Iw, h / math.sqrt(2) / Iw],
                                atol=1e-9)
-    # face to edge about the x edge: paper 000 eq. (23) with I_C = 2/3 m L^2, m l = m L/2
+    # face to edge about the x edge: paper 000 eq. (23) with I_C = 2/3 m L^2, l = L / sqrt 2
     e = spin_up_threshold(m, c, I_O, [0, 0, 1], [0, 1, 1], np.eye(3), [Iw] * 3, hinge_axis_B=[1, 0, 0],
                           gravity=g)
-    w23 = math.sqrt((2 - math.sqrt(2)) * (2 / 3 * m * L ** 2) * g * m * L / 2) / Iw
+    w23 = math.sqrt((2 - math.sqrt(2)) * (2 / 3 * m * L ** 2) * g * m * L / math.sqrt(2)) / Iw
     np.testing.assert_allclose(e.wheel_speeds, [w23, 0.0, 0.0], rtol=1e-12)
 
 
@@ -70,12 +70,15 @@ def test_edge_stage_from_the_plant_is_eq23_of_the_edge_model():
 def test_ideal_brake_corner_threshold_agrees_with_the_design():
     """Paper 001 Fig. 2b from rest on the edge, no controller: with the impulsive (ideal)
     brake the lowest speed that carries the centre of mass over the corner lies within
-    3 % above the momentum-and-energy threshold (never below: energy is not created)."""
+    5 % below the momentum-and-energy threshold and not above it.  Below rather than
+    above: the design pins the corner, while on the ground the lock's impulse makes it
+    slide (8 mm along the edge), a looser constraint that leaves the body more of the
+    wheels' energy (docs/paper-notes.md)."""
     from cubli_drake.experiments.face_to_corner import corner_reached
 
     w0 = stage_spin_up(load_robot("cubli_eth"), "corner").speed
-    assert not corner_reached(0.99 * w0, "ideal")[2]
-    assert corner_reached(1.03 * w0, "ideal")[2]
+    assert not corner_reached(0.95 * w0, "ideal")[2]
+    assert corner_reached(1.0 * w0, "ideal")[2]
 
 
 def _modes(out):
@@ -140,3 +143,29 @@ def test_weak_brake_stops_safely():
     assert r.tilt[-1] > math.radians(50.0)  # on its face (54.7 deg from the corner pose)
     last = r.times > r.times[-1] - 0.5
     assert np.ptp(r.tilt[last]) < math.radians(0.2)  # at rest
+
+
+@pytest.mark.slow
+def test_recovery_from_a_face_jumps_again():
+    """A push across the corner's diagonal lays the cube on its face z = 0: the supervisor
+    sees it at rest on a face beside the jump's edge and jumps again from there, at the
+    same speed (one more jump attempt), up to the corner."""
+    push = "disturbances=[{start: 7.5, duration: 0.05, torque: [-3.464, 2.0, 0.0]}]"
+    s = load_scenario(diagrams_dir() / "cubli_eth_corner_recovery.yaml", [push, "duration=16"])
+    out = run(s).summary()
+    modes = _modes(out)
+    assert modes[len(CHAIN):] == ["falling"] + CHAIN, out["modes"]
+    assert out["reached_corner"] and out["balanced"] and out["attempts"] == 2, out
+
+
+def test_robustness_runner_small():
+    """The benchmark's runner (benchmarks/face_to_corner_robustness.py) on one perturbed
+    run: the drawn factors are within the spread, and the chain reaches the corner."""
+    from cubli_drake.experiments.face_to_corner import robustness, table
+
+    runs = robustness(1, 0.05, processes=1)
+    r = runs[0]
+    assert all(0.95 <= v <= 1.05 for v in (r.mass_scale, r.inertia_scale, r.brake_scale))
+    assert r.mass_scale != 1.0
+    assert r.success and r.modes[-1] == "corner_balance", r
+    assert "success: 1/1 = 100 %" in table(runs)

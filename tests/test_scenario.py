@@ -16,7 +16,7 @@ from cubli_drake.scenario.schema import ScenarioError, apply_overrides, diagrams
 
 def test_every_shipped_scenario_loads_with_its_tagged_kinds():
     files = sorted(diagrams_dir().glob("*.yaml"))
-    assert len(files) == 11
+    assert len(files) == 13
     for f in files:
         s = load_scenario(f)
         assert s.name == f.stem and s.source == str(f)

@@ -577,6 +577,10 @@ def _linear_pivot(s: Scenario, where: str, notes: List[str]):
     # Where a jump ends (as the scoring does): upright on the hinge, on the edge on the
     # ground.
     eq = s.target_equilibrium()
+    if s.corner is not None:  # the whole chain: the scenario's controller is its edge LQR
+        eq = "edge"
+        notes.append("face-to-corner chain: the scenario's (edge) controller is analysed on the "
+                     "edge; the corner stage's LQR is the design of cubli_eth_corner_lqr")
     if jumping:
         notes.append(f"jump scenario: the balance controller is analysed at the {eq} "
                      "equilibrium it catches the robot at (the supervisor passes its torque "
