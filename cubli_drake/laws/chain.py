@@ -242,20 +242,19 @@ class ChainSupervisor(Law):
         zero = np.zeros(n)
         edge_on = mode in (BALANCE, CORNER_SPIN_UP, CORNER_BRAKE, FALLING)
         corner_on = mode == CORNER_BALANCE
-        if mode <= STOPPED and mode != BALANCE:
-            cmd, brake, _, _, _, _, _ = self.jump.output(x[:JUMP_STATES], dict(u, balance_torque=zero), t)
-            cmd = u["edge_torque"] * 0.0 + cmd
-        elif mode == BALANCE or mode == FALLING:
-            cmd = u["edge_torque"] + 0.0 * u["corner_torque"]
+        if mode == STOPPED:  # the safe stop: every pad on, every motor off
+            cmd, brake = zero, np.ones(self.num_brakes)
+        elif mode <= STOPPED and mode != BALANCE:  # the jump's own modes (edge controller off)
+            cmd, brake = self.jump.output(x[:JUMP_STATES], dict(u, balance_torque=zero), t)[:2]
+        elif mode in (BALANCE, FALLING):
+            cmd = u["edge_torque"] + zero
         elif mode in (CORNER_SPIN_UP, CORNER_BRAKE):
             keep = np.zeros(n)
-            keep[self.jump.wheel] = 1.0
+            keep[self.jump.wheel] = 1.0  # the edge controller keeps its wheel, the spin loop the rest
             cmd = u["edge_torque"] * keep + x[JUMP_STATES + 4:]
             if mode == CORNER_BRAKE:
                 brake[self.config.brakes] = 1.0
         else:  # CORNER_BALANCE
-            cmd = u["corner_torque"] + 0.0 * u["edge_torque"]
-        if mode == STOPPED:
-            cmd, brake = zero + 0.0 * u["edge_torque"], np.ones(self.num_brakes)
+            cmd = u["corner_torque"] + zero
         return (cmd, brake, np.array([1.0 if edge_on else 0.0]), np.array([1.0 if corner_on else 0.0]),
                 np.array([float(mode)]), x[2:3], x[JUMP_STATES + 2:JUMP_STATES + 3])
