@@ -169,3 +169,24 @@ def test_robustness_runner_small():
     assert r.mass_scale != 1.0
     assert r.success and r.modes[-1] == "corner_balance", r
     assert "success: 1/1 = 100 %" in table(runs)
+
+
+def test_bad_corner_and_perturbation_inputs_name_the_key():
+    from cubli_drake.scenario.builder import build
+    from cubli_drake.scenario.schema import ScenarioError
+
+    path = diagrams_dir() / "cubli_eth_face_to_corner.yaml"
+    for item, words in (("perturbation.mass_scale=0", "perturbation.mass_scale"),
+                        ("corner.capture_deg=-1", "capture_deg"),
+                        ("controller=!Lqr {balance: corner}", "controller")):
+        with pytest.raises(ScenarioError, match=words):
+            load_scenario(path, [item])
+    with pytest.raises(ScenarioError, match="corner"):
+        load_scenario(diagrams_dir() / "cubli_eth_edge_lqr.yaml", ["corner.speed_factor=1.1"])
+    with pytest.raises(ScenarioError, match=r"corner: brake index 7 is not one of 0\.\.2"):
+        build(load_scenario(path, ["corner.brakes=[7]"]))
+    # a chain scenario travels to a worker process as its YAML, perturbation included
+    s = load_scenario(path, ["perturbation.inertia_scale=1.02"])
+    import pickle
+    t = pickle.loads(pickle.dumps(s))
+    assert t.corner == s.corner and t.perturbation.inertia_scale == 1.02
