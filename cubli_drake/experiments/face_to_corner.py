@@ -23,7 +23,7 @@ import numpy as np
 
 from ..control.config import NoController
 from ..laws.brake import BrakeConfig
-from ..model.plant import PlantConfig
+from ..model.plant import PlantConfig, nearest_support
 from ..model.robot import load_robot
 from ..model.stage_design import stage_spin_up
 from ..scenario.builder import build
@@ -140,7 +140,6 @@ def corner_reached(speed: float, brake: str = "modelled") -> tuple:
     ctx = plant.CreateDefaultContext()
     offsets = []
     d = None
-    from ..model.plant import nearest_support
     p_O = nearest_support(cube, np.zeros(3)).p_B
     for k in range(r.states.shape[1]):
         plant.SetPositionsAndVelocities(ctx, r.states[:, k])

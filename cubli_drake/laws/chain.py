@@ -5,10 +5,11 @@ a spinning wheel and balances there (Fig. 2a); from balancing on the edge it spi
 more wheels and brakes them to rise onto a corner and balance there (Fig. 2b).  Section V:
 the six-accelerometer tilt estimate works during the jump too, and "state information
 during the jump up phase is needed in order to trigger the switch to balancing mode"; the
-transitions below read that estimate.  Paper 001 describes the moves, not the firmware; the supervisor below is ours, built on paper 000's
-jump supervisor (sections 3.5, 4.1-4.2, Figs. 13-14), which it runs unchanged for the
-face-to-edge part (``cubli_drake.laws.supervisor.JumpSupervisor``: its state is the first
-six entries of this law's state).  It ticks at the controller period.
+transitions below read that estimate.  Paper 001 describes the moves, not the firmware;
+the supervisor below is ours, built on paper 000's jump supervisor (sections 3.5,
+4.1-4.2, Figs. 13-14), which it runs unchanged for the face-to-edge part
+(``cubli_drake.laws.supervisor.JumpSupervisor``: its state is the first six entries of
+this law's state).  It ticks at the controller period.
 
 Modes (``mode`` output; 0-6 are the jump supervisor's, with the same numbers):
 
@@ -55,7 +56,7 @@ import numpy as np
 from ..model import scalar
 from ..model.rotations import hinge_angle_and_rate, up_in_body
 from .base import Law, LawError, check_positive, ports
-from .supervisor import BALANCE, FAILED, LYING, MODE_NAMES, STOPPED, JumpConfig, JumpSupervisor
+from .supervisor import BALANCE, FAILED, LYING, MODE_NAMES, STOPPED, JumpSupervisor
 
 CORNER_SPIN_UP, CORNER_BRAKE, CORNER_BALANCE, FALLING = 7, 8, 9, 10
 CHAIN_MODE_NAMES = MODE_NAMES + ("corner_spin_up", "corner_brake", "corner_balance", "falling")

@@ -29,7 +29,7 @@ sum_i I_w,i w_i a_i gives the needed h (along e only, for an edge).  The plant v
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Sequence
 
 import numpy as np
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
