@@ -4,7 +4,7 @@
 station (``cubli_drake.station``) and wires the firmware outside it, in firmware order:
 
     station samples -> [filters] -> estimator -> [wheel observer] -> controller
-        -> [jump supervisor | catch | excitation] -> station commands
+        -> [jump supervisor | chain supervisor | catch | excitation] -> station commands
 
 every law on one board per rate (``form="board"``, the default) or one LeafSystem per
 law (``form="laws"``); both give the same trajectory bit for bit.  Every experiment
