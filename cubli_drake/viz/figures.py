@@ -28,10 +28,13 @@ from typing import Callable, Dict, NamedTuple, Tuple
 
 import numpy as np
 
-from ..laws.supervisor import BALANCE, BRAKE, MODE_NAMES
+from ..laws.chain import CHAIN_MODE_NAMES as MODE_NAMES
+from ..laws.supervisor import BALANCE, BRAKE
 
 RPM = 60.0 / (2 * math.pi)
-MODE_COLORS = ("0.85", "#fdbf6f", "#e31a1c", "#a6cee3", "#b2df8a", "#cab2d6", "0.55")
+MODE_COLORS = ("0.85", "#fdbf6f", "#e31a1c", "#a6cee3", "#b2df8a", "#cab2d6", "0.55",
+               # the chain's corner stage (cubli_drake.laws.chain)
+               "#ff7f00", "#b15928", "#33a02c", "#fb9a99")
 # The jump inset: from this long before the brake to this long after the catch [s].
 INSET_BEFORE_S, INSET_AFTER_S = 0.05, 0.25
 
