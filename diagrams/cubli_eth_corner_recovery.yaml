@@ -10,6 +10,7 @@
 # stop a wheel, not one step, so the corner needs 1.14 times the impulsive threshold
 # (docs/paper-notes.md).
 description: "cubli_eth face -> edge -> corner, then a push off the corner: falls to the edge, caught, back to the corner"
+paper_figure: "paper 001 Fig. 2 (a, b), then a push: recovery"
 robot: cubli_eth
 plant:
   pivot: free

@@ -10,6 +10,7 @@
 # stop a wheel, not one step, so the corner needs 1.14 times the impulsive threshold
 # (docs/paper-notes.md).
 description: "cubli_eth face -> edge -> corner on the ground: jump, edge LQR, corner spin-up, brake, corner LQR"
+paper_figure: "paper 001 Fig. 2 (a: face to edge, b: edge to corner)"
 robot: cubli_eth
 plant:
   pivot: free

@@ -59,6 +59,9 @@ class SimulationResult:
     # The same yaw of the controller's logged reference (paper 003 Exp. 2), if logged,
     # mapped from the estimator's world to the true one; NaN before the controller starts.
     yaw_reference: Optional[np.ndarray] = None  # (N,) rad
+    # The whole jump-up (``Scenario.corner``): the tilt from the edge equilibrium's "up"
+    # as well (``tilt`` is from the corner's), the stage the figure shows first.
+    tilt_from_edge: Optional[np.ndarray] = None  # (N,) rad
 
     def time_to_balance(self, tolerance: float) -> float:
         """First time after which the tilt stays within ``tolerance`` (inf if never)."""
@@ -159,6 +162,9 @@ def score(sd, context, wall: float) -> SimulationResult:
     states = log["plant_state"]
     R_WE = equilibrium_pose(cube, s.target_equilibrium()).rotation().matrix()
     up0 = R_WE.T @ [0, 0, 1.0]
+    up_edge = (equilibrium_pose(cube, "edge").rotation().matrix().T @ [0, 0, 1.0]
+               if s.corner is not None else None)
+    tilt_edge = np.empty(len(times)) if up_edge is not None else None
     scratch = plant.CreateDefaultContext()
     tilt = np.empty(len(times))
     attitude = np.empty((3, len(times)))
@@ -171,6 +177,8 @@ def score(sd, context, wall: float) -> SimulationResult:
         R_true.append(R)
         up = R.T @ [0, 0, 1.0]
         tilt[k] = math.acos(max(-1.0, min(1.0, float(up @ up0))))
+        if tilt_edge is not None:
+            tilt_edge[k] = math.acos(max(-1.0, min(1.0, float(up @ up_edge))))
         attitude[:, k] = rpy_from_rotation(R @ R_WE.T)
         w_W[:, k] = plant.EvalBodySpatialVelocityInWorld(scratch, cube.body).rotational()
         body_rate[:, k] = R.T @ w_W[:, k]
@@ -208,4 +216,4 @@ def score(sd, context, wall: float) -> SimulationResult:
         torque=log["torque"] if "torque" in log else np.zeros((0, 0)),
         states=states, estimator_error=est_err, fallen=fallen, wall_time_s=wall,
         logs=log, attitude=attitude, angular_velocity_W=w_W, body_rate=body_rate,
-        wheel_angle=wheel_angle, yaw_reference=yaw_ref)
+        wheel_angle=wheel_angle, yaw_reference=yaw_ref, tilt_from_edge=tilt_edge)

@@ -139,21 +139,29 @@ def _inset(ax, t, y, window, segs, style, above: bool):
     return ins
 
 
+def _mode_band(band, t, mode):
+    """The supervisor's modes as coloured spans on ``band``, named in a legend above it
+    (names in a legend cannot overlap, however short a mode); returns the segments."""
+    from matplotlib.patches import Patch
+
+    segs = mode_segments(t, mode)
+    _mode_spans(band, segs)
+    band.set_yticks([])
+    band.set_ylabel("mode", rotation=0, ha="right", va="center")
+    shown = list(dict.fromkeys(m for m, _, _ in segs))
+    ncol = min(len(shown), 6)
+    band.legend([Patch(color=MODE_COLORS[m % len(MODE_COLORS)], alpha=0.6) for m in shown],
+                [MODE_NAMES[m] for m in shown], loc="lower left", bbox_to_anchor=(0.0, 1.05, 1.0, 0.3),
+                mode="expand", ncol=ncol, fontsize=8, frameon=False, handlelength=1.5)
+    return segs
+
+
 def _plot_jump(fig, result):
     tilt, rate, what = _signed_tilt(result)
     t = result.times
     band, ax_tilt, ax_speed, ax_rate = fig.subplots(
         4, 1, sharex=True, gridspec_kw={"height_ratios": [0.35, 1, 1, 1]})
-    segs = mode_segments(t, result.logs["mode"][0])
-    _mode_spans(band, segs)
-    band.set_yticks([])
-    band.set_ylabel("mode", rotation=0, ha="right", va="center")
-    from matplotlib.patches import Patch
-
-    shown = list(dict.fromkeys(m for m, _, _ in segs))
-    band.legend([Patch(color=MODE_COLORS[m % len(MODE_COLORS)], alpha=0.6) for m in shown],
-                [MODE_NAMES[m] for m in shown], loc="lower left", bbox_to_anchor=(0.0, 1.05, 1.0, 0.3),
-                mode="expand", ncol=len(shown), fontsize=8, frameon=False, handlelength=1.5)
+    segs = _mode_band(band, t, result.logs["mode"][0])
     tilt_deg, rate_deg = np.degrees(tilt), np.degrees(rate)
     ax_tilt.plot(t, tilt_deg, "k", lw=1)
     ax_tilt.set_ylabel(f"{what} [deg]")
@@ -168,6 +176,24 @@ def _plot_jump(fig, result):
         for ax, y, style in ((ax_tilt, tilt_deg, "k"), (ax_rate, rate_deg, "C0")):
             lo, hi = ax.get_ylim()
             _inset(ax, t, y, window, segs, style, above=y[-1] < 0.5 * (lo + hi))
+
+
+def _plot_chain(fig, result):
+    """The whole jump-up (paper 001 Fig. 2): the modes, the tilt from the edge and from the
+    corner equilibria (each stage's target), the wheel speeds and the wheel torques."""
+    t = result.times
+    band, ax_tilt, ax_speed, ax_torque = fig.subplots(
+        4, 1, sharex=True, gridspec_kw={"height_ratios": [0.35, 1.2, 1, 1]})
+    segs = _mode_band(band, t, result.logs["mode"][0])
+    ax_tilt.plot(t, np.degrees(result.tilt_from_edge), "C0", lw=1, label="from the edge pose")
+    ax_tilt.plot(t, np.degrees(result.tilt), "C3", lw=1, label="from the corner pose")
+    ax_tilt.set_ylabel("tilt [deg]")
+    ax_tilt.legend(fontsize=7, loc="best")
+    _wheels(ax_speed, t, result.wheel_speed, RPM, "wheel speed [rpm]")
+    _wheels(ax_torque, t, result.torque, 1.0, "wheel torque [N m]")
+    ax_torque.set_xlabel("time [s]")
+    for ax in (ax_tilt, ax_speed, ax_torque):
+        _mode_spans(ax, segs)
 
 
 def _plot_corner(fig, result):
@@ -204,6 +230,7 @@ def _plot_corner_lqr(fig, result):
 FIGURE_KINDS: Dict[str, FigureKind] = {
     "edge": FigureKind(_plot_edge, "paper 000 Figs. 15-17", (), 6.5),
     "jump": FigureKind(_plot_jump, "paper 000 Figs. 18-20 (modes: Figs. 13-14)", (), 8.5),
+    "chain": FigureKind(_plot_chain, "paper 001 Fig. 2 (a then b)", (), 8.5),
     "corner": FigureKind(_plot_corner, "paper 003 Figs. 24-28", (), 10.0),
     "corner_lqr": FigureKind(_plot_corner_lqr, "paper 001 Figs. 9-12", ("motor_current",), 8.5),
 }
@@ -212,7 +239,10 @@ FIGURE_KINDS: Dict[str, FigureKind] = {
 def figure_kind(scenario) -> str:
     """The figure kind (``FIGURE_KINDS``) of a scenario: a jump's; the corner feedback
     linearization's and its Euler-angle baseline's (paper 003); the corner LQR's (paper
-    001); else balancing on an edge (paper 000)."""
+    001); else balancing on an edge (paper 000).  The whole jump-up (a jump with a
+    ``corner`` stage) has its own."""
+    if scenario.jump is not None and scenario.corner is not None:
+        return "chain"
     if scenario.jump is not None:
         return "jump"
     kind = scenario.controller.kind
