@@ -350,7 +350,7 @@ def cmd_sysid(args) -> int:
     scenario = load(args)
     with (OutputFolder(args.out, "sysid") if args.out else contextlib.nullcontext()) as folder:
         result = run_sysid(scenario, workers=args.processes or os.cpu_count() or 1,
-                           progress=not args.json, **kwargs)
+                           progress=not args.quiet, **kwargs)
         out = result.summary()
         if folder is not None:
             from .analysis.sysid import plot_bode
@@ -373,7 +373,7 @@ def cmd_sweep(args) -> int:
     from .experiments.sweep import jump_threshold
 
     result = jump_threshold(args.robot, args.brake, processes=args.processes,
-                            progress=not args.json or args.progress, scheduler=args.scheduler)
+                            progress=not args.quiet, scheduler=args.scheduler)
     out = result.summary()
     if args.json:
         print(dumps(out))
@@ -481,6 +481,11 @@ def _meshcat_address_args(s) -> None:
     s.add_argument("--port", type=_port, default=None, help="Meshcat port (1-65535)")
 
 
+def _quiet_arg(s) -> None:
+    s.add_argument("--quiet", action="store_true",
+                   help="no progress bar (one is drawn on stderr only when it is a terminal)")
+
+
 def _scenario_args(s, help_text: str) -> None:
     s.add_argument("scenario", help=help_text + " (a YAML path, or a shipped scenario's name)")
     s.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
@@ -536,7 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--meshcat", action="store_true", help="show it in Meshcat")
     _meshcat_address_args(s)
     s.add_argument("--out", default=None, help="folder for logs (npz), summary and recording")
-    s.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _quiet_arg(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_simulate)
 
@@ -545,6 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quick", action="store_true", help="2 realizations x 3 periods instead of 4 x 7")
     s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
     s.add_argument("--out", default=None, help="folder for the Bode figure")
+    _quiet_arg(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sysid)
 
@@ -554,7 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--brake", default="ideal", choices=["ideal", "modelled"])
     s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
     s.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address")
-    s.add_argument("--progress", action="store_true", help="progress on stderr with --json")
+    s.add_argument("--progress", action="store_true",
+                   help="kept for old scripts: the bar now shows whenever stderr is a terminal")
+    _quiet_arg(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sweep)
 

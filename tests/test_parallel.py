@@ -1,14 +1,14 @@
 """Parallel sweeps: local process pool and a Dask LocalCluster give the same answers as a
-serial run, in job order; a bad scheduler address is a named error; the progress bar."""
+serial run, in job order; a bad scheduler address is a named error.  The progress bar:
+tests/test_progress.py."""
 
-import io
 import math
 
 import pytest
 
 from cubli_drake.experiments.sweep import RPM, jump_threshold
 from cubli_drake.scenario import parallel
-from cubli_drake.scenario.parallel import JobRunner, ParallelError, ProgressBar, run_parallel
+from cubli_drake.scenario.parallel import JobRunner, ParallelError, run_parallel
 
 
 def test_local_pool_keeps_job_order():
@@ -46,32 +46,6 @@ def test_unreachable_scheduler_is_a_named_error(monkeypatch):
     with pytest.raises(ParallelError, match="tcp://127.0.0.1:9"):
         with JobRunner(scheduler="tcp://127.0.0.1:9"):
             pass
-
-
-class _Tty(io.StringIO):
-    def isatty(self):
-        return True
-
-
-def test_progress_bar_redraws_one_line_on_a_terminal():
-    out = _Tty()
-    bar = ProgressBar(4, "sweep", stream=out, width=8)
-    for _ in range(4):
-        bar.update()
-    text = out.getvalue()
-    assert text.count("\r") == 4 and text.endswith("\n")
-    assert "[sweep] |########| 4/4" in text
-    assert "|####----| 2/4" in text and "s left" in text
-
-
-def test_progress_bar_in_a_log_writes_a_line_per_tenth():
-    out = io.StringIO()
-    bar = ProgressBar(100, "roa", stream=out)
-    for _ in range(100):
-        bar.update()
-    lines = out.getvalue().splitlines()
-    assert len(lines) == 11  # 0/10 ... 10/10
-    assert lines[-1].startswith("[roa] |" + "#" * 24 + "| 100/100")
 
 
 def _blas_threads(_):

@@ -10,56 +10,22 @@ Local runs use a spawn-context process pool (fork() of a parent running Drake's 
 can deadlock) kept open for the runner's life, so repeated ``map`` calls (a bisection)
 pay the worker start-up once.  ``scheduler`` sends the same jobs to a running Dask
 distributed scheduler (the optional ``dask[distributed]`` dependency).  ``map`` returns
-results in job order and draws a progress bar on stderr.
+results in job order and, with ``progress``, draws a bar of the runs done on stderr when
+it is a terminal (``cubli_drake.scenario.progress``).
 """
 
 import multiprocessing
 import os
-import sys
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Callable, List, Optional, Sequence, TextIO
+from typing import Callable, List, Optional, Sequence
+
+from .progress import Progress
 
 SCHEDULER_TIMEOUT_S = 10.0
 
 
 class ParallelError(RuntimeError):
     """The cluster cannot be reached or used; the message names the address."""
-
-
-class ProgressBar:
-    """``[label] |#######-------|  7/12  3.1 s, ~2.2 s left`` on stderr.
-
-    On a terminal it redraws one line; in a log (not a TTY) it writes a line at each
-    tenth of the work, so a CI log stays short.
-    """
-
-    def __init__(self, total: int, label: str, stream: Optional[TextIO] = None, width: int = 24):
-        self.total, self.label, self.width = max(1, total), label, width
-        self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.done = 0
-        self._t0 = time.perf_counter()
-        self._last_tenth = -1
-
-    def line(self) -> str:
-        frac = self.done / self.total
-        fill = int(round(frac * self.width))
-        elapsed = time.perf_counter() - self._t0
-        eta = f", ~{elapsed / frac - elapsed:.1f} s left" if 0 < frac < 1 else ""
-        return (f"[{self.label}] |{'#' * fill}{'-' * (self.width - fill)}| "
-                f"{self.done:>{len(str(self.total))}}/{self.total}  {elapsed:.1f} s{eta}")
-
-    def update(self, n: int = 1) -> None:
-        self.done = min(self.total, self.done + n)
-        if self.tty:
-            end = "\n" if self.done == self.total else ""
-            print("\r" + self.line(), end=end, file=self.stream, flush=True)
-            return
-        tenth = (10 * self.done) // self.total
-        if tenth != self._last_tenth:
-            self._last_tenth = tenth
-            print(self.line(), file=self.stream, flush=True)
 
 
 class JobRunner:
@@ -99,9 +65,13 @@ class JobRunner:
             self._client = None
 
     def map(self, fn: Callable, jobs: Sequence, label: str = "") -> List:
-        """``[fn(j) for j in jobs]``, in parallel, in order; a bar if ``progress``."""
+        """``[fn(j) for j in jobs]``, in parallel, in order; a bar (runs done of the total)
+        if ``progress`` and stderr is a terminal."""
         jobs = list(jobs)
-        bar = ProgressBar(len(jobs), label or getattr(fn, "__name__", "jobs")) if self.progress else None
+        with Progress(len(jobs), label or getattr(fn, "__name__", "jobs"), quiet=not self.progress) as bar:
+            return self._map(fn, jobs, bar)
+
+    def _map(self, fn: Callable, jobs: List, bar: Progress) -> List:
         out: List = [None] * len(jobs)
         if self._client is not None:
             from dask.distributed import as_completed as dask_completed
@@ -111,8 +81,7 @@ class JobRunner:
             try:
                 for f in dask_completed(futures):
                     out[index[f.key]] = f.result()
-                    if bar:
-                        bar.update()
+                    bar.update()
             except BaseException:
                 self._client.cancel(futures)
                 raise
@@ -120,15 +89,13 @@ class JobRunner:
         if self._pool is None or len(jobs) == 1:
             for i, j in enumerate(jobs):
                 out[i] = fn(j)
-                if bar:
-                    bar.update()
+                bar.update()
             return out
         futures = {self._pool.submit(fn, j): i for i, j in enumerate(jobs)}
         try:
             for f in as_completed(futures):
                 out[futures[f]] = f.result()
-                if bar:
-                    bar.update()
+                bar.update()
         except BaseException:
             for f in futures:  # a job failed: the error now, not after the rest have run
                 f.cancel()

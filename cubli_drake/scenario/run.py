@@ -6,9 +6,12 @@ JSON keys of the command line.
 """
 
 import math
-import sys
 import time
+
+from pydrake.systems.framework import EventStatus
+
 from .builder import DEFAULT_LOGS, ScenarioDiagram, build
+from .progress import Progress
 from .schema import Scenario
 from .scoring import SimulationResult, score
 
@@ -23,30 +26,39 @@ class RunInterrupted(KeyboardInterrupt):
 
 
 def advance(sd: ScenarioDiagram, simulator, progress: bool = False, chunk: float = 1.0) -> None:
-    """Advance ``simulator`` to the scenario's duration, ``chunk`` seconds at a time,
-    printing the time reached to stderr with ``progress``.  Ctrl-C raises
-    ``RunInterrupted`` with the time reached."""
+    """Advance ``simulator`` to the scenario's duration, ``chunk`` seconds at a time.
+    ``progress``: a bar of the simulated time against the duration, with the realtime
+    rate, on stderr when it is a terminal (``cubli_drake.scenario.progress``; updated
+    by a simulator monitor, which only reads the time, so the steps are the same
+    with and without it).  Ctrl-C raises ``RunInterrupted`` with the time reached."""
     s = sd.scenario
     steps = max(1, int(math.ceil(s.duration / chunk)))
     context = simulator.get_context()
-    for k in range(1, steps + 1):
+    with Progress(s.duration, f"[simulate] {s.name}", simulated=True, quiet=not progress) as bar:
+        if bar.enabled:
+            def monitor(root_context):
+                bar.set(root_context.get_time())
+                return EventStatus.Succeeded()
+
+            simulator.set_monitor(monitor)
         try:
-            simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
-        except RunInterrupted:
-            raise
-        except KeyboardInterrupt as e:
-            raise RunInterrupted(context.get_time(), e) from None
-        if progress:
-            print(f"\r[simulate] {s.name}: t = {context.get_time():6.2f} / {s.duration:.2f} s",
-                  end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
+            for k in range(1, steps + 1):
+                try:
+                    simulator.AdvanceTo(min(s.duration, k * s.duration / steps))
+                except RunInterrupted:
+                    raise
+                except KeyboardInterrupt as e:
+                    raise RunInterrupted(context.get_time(), e) from None
+                bar.set(context.get_time())
+        finally:
+            if bar.enabled:
+                simulator.clear_monitor()
 
 
 def run(s: Scenario, meshcat=None, progress: bool = False, form: str = "board",
         logs=DEFAULT_LOGS) -> SimulationResult:
     """Build, initialize and run the scenario (``form``: ``board`` or ``laws``,
-    ``cubli_drake.systems``); ``progress`` prints to stderr; ``logs``: the signals logged
+    ``cubli_drake.systems``); ``progress``: a bar on stderr if it is a terminal; ``logs``: the signals logged
     (``cubli_drake.scenario.builder``)."""
     sd = build(s, meshcat, form=form, logs=logs)
     return run_diagram(sd, meshcat=meshcat, progress=progress)
