@@ -392,6 +392,7 @@ def cmd_demo(args) -> int:
     """The main job: cube1d jumps up from lying and balances (paper 000), headless-safe."""
     from .scenario.builder import build
     from .scenario.run import run_diagram
+    from .scenario.wiring_picture import write_wiring_svg
     from .viz.figures import export_diagram_graphviz, plot_response
 
     args.scenario = args.scenario or "cube1d_jump_balance"
@@ -409,6 +410,9 @@ def cmd_demo(args) -> int:
             files["recording"] = str(out.final(f"{name}.html"))
         export_diagram_graphviz(sd.diagram, out.path(f"{name}_diagram.dot"))
         files["diagram"] = str(out.final(f"{name}_diagram.dot"))
+        # The picture: the same scenario with one box per law (the same trajectory).
+        write_wiring_svg(build(scenario, form="laws"), out.path(f"{name}_diagram.svg"))
+        files["diagram_svg"] = str(out.final(f"{name}_diagram.svg"))
         summary["files"] = files
         out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
         out.commit()

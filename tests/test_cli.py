@@ -93,6 +93,10 @@ def test_demo_jumps_balances_and_writes_its_files(tmp_path):
     html = (tmp_path / "cube1d_jump_balance.html").read_text()
     assert "<html" in html.lower() and "animation" in html  # the recorded animation
     assert "digraph" in (tmp_path / "cube1d_jump_balance_diagram.dot").read_text()
+    import xml.etree.ElementTree as ET
+
+    svg = tmp_path / "cube1d_jump_balance_diagram.svg"
+    assert files["diagram_svg"] == str(svg) and ET.parse(svg).getroot().tag.endswith("svg")
 
 
 def test_simulate_json_keys_and_logs(tmp_path):
