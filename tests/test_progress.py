@@ -107,3 +107,29 @@ def test_quiet_reaches_sweep_and_sysid(monkeypatch):
             main(["sweep", "jump-threshold", *extra])
             main(["sysid", "cubli_eth_edge_sysid", "--quick", *extra])
         assert seen == {"sweep": not quiet, "sysid": not quiet}
+
+
+def test_a_terminal_that_does_not_tell_its_size_still_gets_the_bar():
+    """A fresh pseudo-terminal says 0 x 0 (a CI runner's, a container's); tqdm alone
+    then draws an empty line."""
+    pty = __import__("pytest").importorskip("pty")
+    import os
+
+    master, slave = pty.openpty()
+    with os.fdopen(slave, "w") as stream:
+        assert os.get_terminal_size(slave).columns == 0
+        with Progress(3, "runs on a pty", stream=stream) as bar:
+            for _ in range(3):
+                bar.update()
+    data = b""
+    while True:  # everything written, until the closed slave ends the stream
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:
+            break
+        if not chunk:
+            break
+        data += chunk
+    os.close(master)
+    text = data.decode()
+    assert "runs on a pty: 100%" in text and "3/3 runs" in text, repr(text)

@@ -10,8 +10,13 @@ A bar is drawn only when its stream (stderr by default) is a terminal and it is 
 read by a script).  The drawing is tqdm's.
 """
 
+import os
 import sys
 from typing import Optional, TextIO
+
+# Where the terminal does not tell its size (a bare pty says 0 x 0, and tqdm then draws
+# nothing): columns and lines.
+FALLBACK_SIZE = (100, 24)
 
 # tqdm's fields: the label, the percentage, the bar, done/total, elapsed<left, the rate.
 JOBS_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}, {rate_fmt}]"
@@ -26,6 +31,15 @@ def is_terminal(stream: Optional[TextIO]) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
         return False
+
+
+def terminal_size(stream: TextIO):
+    """``stream``'s terminal size (columns, lines), 0 where it does not tell."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+        return size.columns, size.lines
+    except (AttributeError, ValueError, OSError):
+        return 0, 0
 
 
 class Progress:
@@ -47,8 +61,13 @@ class Progress:
         if self.enabled:
             from tqdm import tqdm
 
+            # Follow the terminal's size; a fixed one where it says 0.
+            cols, lines = terminal_size(self.stream)
+            known = cols > 0 and lines > 0
             self._bar = tqdm(total=total, desc=label, unit="s" if simulated else unit,
-                             file=self.stream, dynamic_ncols=True, leave=True,
+                             file=self.stream, dynamic_ncols=known,
+                             ncols=None if known else FALLBACK_SIZE[0],
+                             nrows=None if known else FALLBACK_SIZE[1], leave=True,
                              bar_format=SIM_FORMAT if simulated else JOBS_FORMAT)
 
     def update(self, n: float = 1) -> None:
