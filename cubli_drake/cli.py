@@ -311,11 +311,40 @@ def _analyze_scenario(args) -> int:
     return 0 if out["stable"] else 3
 
 
-def cmd_simulate(args) -> int:
+def write_run(out, sd, result, meshcat) -> dict:
+    """Write a finished run into the output folder ``out`` (before its commit): the logs
+    (``.npz``), the figure, the Meshcat recording (with a Meshcat), the diagram that ran
+    (``.dot``) and its wiring picture (``.svg``, one box per law: the same trajectory) and
+    the summary with those files under ``files``; returns the summary."""
     import numpy as np
 
-    from .scenario.builder import DEFAULT_LOGS
-    from .scenario.run import run
+    from .scenario.builder import build
+    from .scenario.wiring_picture import write_wiring_svg
+    from .viz.figures import export_diagram_graphviz, plot_scenario
+
+    name = sd.scenario.name
+    summary = result.summary()
+    np.savez_compressed(out.path(f"{name}_logs.npz"), time_s=result.times,
+                        tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
+                        torque_Nm=result.torque, plant_state=result.states)
+    files = {"logs": f"{name}_logs.npz"}
+    plot_scenario(result, out.path(f"{name}.png"))
+    files["figure"] = f"{name}.png"
+    if meshcat is not None:
+        _write_recording(meshcat, out.path(f"{name}.html"))
+        files["recording"] = f"{name}.html"
+    export_diagram_graphviz(sd.diagram, out.path(f"{name}_diagram.dot"))
+    files["diagram"] = f"{name}_diagram.dot"
+    write_wiring_svg(build(sd.scenario, form="laws"), out.path(f"{name}_diagram.svg"))
+    files["diagram_svg"] = f"{name}_diagram.svg"
+    summary["files"] = {key: str(out.final(f)) for key, f in files.items()}
+    out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
+    return summary
+
+
+def cmd_simulate(args) -> int:
+    from .scenario.builder import DEFAULT_LOGS, build
+    from .scenario.run import run_diagram
     from .viz.figures import figure_logs
 
     scenario = load(args)
@@ -323,20 +352,14 @@ def cmd_simulate(args) -> int:
     with (OutputFolder(args.out, name) if args.out else contextlib.nullcontext()) as out:
         meshcat = _start_meshcat(args) if args.meshcat else None
         logs = DEFAULT_LOGS + figure_logs(scenario) if out is not None else DEFAULT_LOGS
-        result = run(scenario, meshcat=meshcat, progress=not args.quiet, form=args.form, logs=logs)
-        summary = result.summary()
+        sd = build(scenario, meshcat, form=args.form, logs=logs)
+        result = run_diagram(sd, meshcat=meshcat, progress=not args.quiet)
         if out is not None:
-            np.savez_compressed(out.path(f"{name}_logs.npz"), time_s=result.times,
-                                tilt_rad=result.tilt, wheel_speed_rad_per_s=result.wheel_speed,
-                                torque_Nm=result.torque, plant_state=result.states)
-            out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
-            from .viz.figures import plot_scenario
-
-            plot_scenario(result, out.path(f"{name}.png"))
-            if meshcat is not None:
-                _write_recording(meshcat, out.path(f"{name}.html"))
+            summary = write_run(out, sd, result, meshcat)
             out.commit()
             print(f"[simulate] logs written to {out.target}", file=sys.stderr)
+        else:
+            summary = result.summary()
     if args.json:
         print(dumps(summary))
     else:
@@ -353,7 +376,7 @@ def cmd_sysid(args) -> int:
     scenario = load(args)
     with (OutputFolder(args.out, "sysid") if args.out else contextlib.nullcontext()) as folder:
         result = run_sysid(scenario, workers=args.processes or os.cpu_count() or 1,
-                           progress=not args.json, **kwargs)
+                           progress=not args.quiet, **kwargs)
         out = result.summary()
         if folder is not None:
             from .analysis.sysid import plot_bode
@@ -376,7 +399,7 @@ def cmd_sweep(args) -> int:
     from .experiments.sweep import jump_threshold
 
     result = jump_threshold(args.robot, args.brake, processes=args.processes,
-                            progress=not args.json or args.progress, scheduler=args.scheduler)
+                            progress=not args.quiet, scheduler=args.scheduler)
     out = result.summary()
     if args.json:
         print(dumps(out))
@@ -395,7 +418,7 @@ def cmd_demo(args) -> int:
     """The main job: cube1d jumps up from lying and balances (paper 000), headless-safe."""
     from .scenario.builder import DEFAULT_LOGS, build
     from .scenario.run import run_diagram
-    from .viz.figures import export_diagram_graphviz, figure_logs, plot_scenario
+    from .viz.figures import figure_logs
 
     args.scenario = args.scenario or "cube1d_jump_balance"
     scenario = load(args)
@@ -404,16 +427,8 @@ def cmd_demo(args) -> int:
         meshcat = None if args.no_meshcat else _start_meshcat(args)
         sd = build(scenario, meshcat, logs=DEFAULT_LOGS + figure_logs(scenario))
         result = run_diagram(sd, meshcat=meshcat, progress=not args.json)
-        summary = result.summary()
-        plot_scenario(result, out.path(f"{name}.png"))
-        files = {"figure": str(out.final(f"{name}.png"))}
-        if meshcat is not None:
-            _write_recording(meshcat, out.path(f"{name}.html"))
-            files["recording"] = str(out.final(f"{name}.html"))
-        export_diagram_graphviz(sd.diagram, out.path(f"{name}_diagram.dot"))
-        files["diagram"] = str(out.final(f"{name}_diagram.dot"))
-        summary["files"] = files
-        out.path(f"{name}_summary.json").write_text(dumps(summary, indent=2))
+        summary = write_run(out, sd, result, meshcat)
+        files = summary["files"]
         out.commit()
     if args.json:
         print(dumps(summary))
@@ -517,6 +532,11 @@ def _meshcat_address_args(s) -> None:
     s.add_argument("--port", type=_port, default=None, help="Meshcat port (1-65535)")
 
 
+def _quiet_arg(s) -> None:
+    s.add_argument("--quiet", action="store_true",
+                   help="no progress bar (one is drawn on stderr only when it is a terminal)")
+
+
 def _scenario_args(s, help_text: str) -> None:
     s.add_argument("scenario", help=help_text + " (a YAML path, or a shipped scenario's name)")
     s.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
@@ -572,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--meshcat", action="store_true", help="show it in Meshcat")
     _meshcat_address_args(s)
     s.add_argument("--out", default=None, help="folder for logs (npz), summary and recording")
-    s.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _quiet_arg(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_simulate)
 
@@ -589,6 +609,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quick", action="store_true", help="2 realizations x 3 periods instead of 4 x 7")
     s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
     s.add_argument("--out", default=None, help="folder for the Bode figure")
+    _quiet_arg(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sysid)
 
@@ -598,7 +619,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--brake", default="ideal", choices=["ideal", "modelled"])
     s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
     s.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address")
-    s.add_argument("--progress", action="store_true", help="progress on stderr with --json")
+    s.add_argument("--progress", action="store_true",
+                   help="kept for old scripts: the bar now shows whenever stderr is a terminal")
+    _quiet_arg(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sweep)
 
