@@ -23,6 +23,7 @@ from cubli_drake.viz.figures import RPM, figure_kind, figure_logs, make_figure, 
 EDGE = ["tilt about the axle [deg]", "tilt rate [deg/s]", "wheel speed [rpm]"]
 CORNER = ["attitude [deg]", "angular velocity [rad/s]", "wheel angle [rad]", "wheel speed [rpm]",
           "wheel torque [N m]"]
+CHAIN = ["mode", "tilt [deg]", "wheel speed [rpm]", "wheel torque [N m]"]
 EXPECTED = {
     "cube1d_jump_balance": ("jump", ["mode", "tilt about the axle [deg]", "wheel speed [rpm]",
                                      "tilt rate [deg/s]"]),
@@ -37,6 +38,8 @@ EXPECTED = {
     "cubli_usp_corner_fl": ("corner", CORNER),
     "cubli_usp_yaw_tracking": ("corner", CORNER),
     "cubli_usp_disturbance": ("corner", CORNER),
+    "cubli_eth_face_to_corner": ("chain", CHAIN),
+    "cubli_eth_corner_recovery": ("chain", CHAIN),
 }
 
 
@@ -112,6 +115,15 @@ def test_the_figure_has_the_papers_panels_and_plots_the_logged_signals(name, sho
             np.testing.assert_array_equal(_line(by_label["wheel angle [rad]"], index=i), r.wheel_angle[i])
             np.testing.assert_array_equal(_line(by_label["angular velocity [rad/s]"], index=i),
                                           r.body_rate[i])
+    if kind == "chain":
+        tilt_ax = by_label["tilt [deg]"]
+        np.testing.assert_array_equal(_line(tilt_ax, "from the corner pose"), np.degrees(r.tilt))
+        np.testing.assert_array_equal(_line(tilt_ax, "from the edge pose"), np.degrees(r.tilt_from_edge))
+        # lying on the face at t = 0: 45 deg from the edge's up, 54.7 from the corner's
+        np.testing.assert_allclose(np.degrees([r.tilt_from_edge[0], r.tilt[0]]),
+                                   [45.0, math.degrees(math.acos(1 / math.sqrt(3)))], atol=0.5)
+        for i in range(3):
+            np.testing.assert_array_equal(_line(by_label["wheel torque [N m]"], index=i), r.torque[i])
     if kind == "corner_lqr":
         np.testing.assert_array_equal(_line(panels[0], "roll $\\gamma$"), np.degrees(r.attitude[0]))
         np.testing.assert_array_equal(_line(panels[0], "pitch $\\beta$"), np.degrees(r.attitude[1]))
