@@ -388,6 +388,23 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    """The scenario over sampled plant uncertainty (cubli_drake.experiments.robustness)."""
+    from .experiments.robustness import robustness, robustness_table
+
+    scenario = load(args)
+    result = robustness(scenario, samples=args.samples, seed=args.seed, processes=args.processes,
+                        scheduler=args.scheduler)
+    out = result.summary()
+    if args.out:
+        with OutputFolder(args.out, f"{scenario.name}_robustness") as folder:
+            folder.path(f"{scenario.name}_robustness.json").write_text(dumps(out, indent=1))
+            folder.commit()
+            out["file"] = str(folder.final(f"{scenario.name}_robustness.json"))
+    print(dumps(out) if args.json else robustness_table(out))
+    return 0
+
+
 def cmd_demo(args) -> int:
     """The main job: cube1d jumps up from lying and balances (paper 000), headless-safe."""
     from .scenario.builder import build
@@ -557,6 +574,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--progress", action="store_true", help="progress on stderr with --json")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("robustness", help="a scenario over sampled plant uncertainty, the controller nominal")
+    _scenario_args(s, "a balancing scenario")
+    s.add_argument("--samples", type=_int_flag("--samples", 1), default=50, help="perturbed runs (default 50)")
+    s.add_argument("--seed", type=_int_flag("--seed", 0, 2 ** 32 - 1), default=0, help="of the sampling (default 0)")
+    s.add_argument("--processes", type=_processes, default=None, help="worker processes (default: all cores)")
+    s.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address")
+    s.add_argument("--out", default=None, help="folder for the JSON result")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_robustness)
 
     s = sub.add_parser("demo", help="the main job: cube1d jumps up and balances")
     s.add_argument("scenario", nargs="?", default=None, help="another scenario (file or name)")

@@ -158,7 +158,7 @@ from ..laws.estimators import TrueState
 from ..model.linear import controllable_basis, linearize, state_names, zoh
 from ..model.plant import GRAVITY, PlantConfig, add_cube_plant, build_cube_diagram
 from ..model import scalar
-from ..scenario.builder import resolve_robot, scenario_controller
+from ..scenario.builder import actuation_delay_steps, plant_robot, resolve_robot, scenario_controller
 from ..scenario.schema import Scenario, load_scenario
 from .linear import AnalysisError
 
@@ -381,7 +381,8 @@ def closed_loop_analysis(
     ``controller``: a controller law to analyse instead of the scenario's (same inputs,
     e.g. with modified gains; ``cubli_drake.laws``).  ``delay``: when a tick's torque starts acting after the
     state it was computed from [s], in [0, T); None = the simulation's (module docstring:
-    0 with the default sampled output ports or a continuous plant, else plant.time_step).
+    0 with the default sampled output ports or a continuous plant, else plant.time_step;
+    plus the scenario's ``perturbation.actuation_delay``).
     ``coulomb``: how the wheels' Coulomb friction is linearized (module docstring):
     ``"turning"`` (a constant torque, zero slope: the wheel turning outside the smoothing
     band) or ``"band"`` (the slope tau_c / w_s of the smoothed friction at w = 0).
@@ -416,6 +417,11 @@ def closed_loop_analysis(
     if controller is None:
         _, ccube = build_cube_diagram(spec, copy.deepcopy(s.plant))
         controller = scenario_controller(s_ctrl, ccube, gated=False)
+    # The plant: the scenario's perturbation (builder.plant_robot), the controller nominal.
+    nominal_spec, spec = spec, plant_robot(s, spec)
+    if spec is not nominal_spec:
+        notes.append("perturbed plant (perturbation): the plant is linearized at its own "
+                     "equilibrium, the nominal controller at the nominal one (its Jacobian)")
     period = float(getattr(controller, "period"))
     if not (math.isfinite(period) and period > 0):
         raise AnalysisError(f"{where}: controller.period: {period!r} must be > 0")
@@ -448,8 +454,15 @@ def closed_loop_analysis(
     A = lin.A + lin.B @ P @ Dw @ S
     B = lin.B @ P @ Dc
 
-    # The controller's tick map.
-    tick = _TickMap(controller, mcube, lin.x0, where)
+    # The controller's tick map, at the equilibrium it was designed for.
+    if spec is nominal_spec:
+        tick = _TickMap(controller, mcube, lin.x0, where)
+    else:
+        _, ncube = build_cube_diagram(nominal_spec, PlantConfig.of(pivot, time_step=0.0,
+                                                                   joint_damping=s.plant.joint_damping))
+        x_nom = linearize(nominal_spec, pivot, equilibrium, time_step=0.0,
+                          joint_damping=s.plant.joint_damping).x0
+        tick = _TickMap(controller, ncube, x_nom, where)
     Du, Dz, Fx, Fz = tick.jacobians()
     nz = Dz.shape[1]
     nu = Du.shape[0]
@@ -474,6 +487,10 @@ def closed_loop_analysis(
         d = h if (h > 0 and not s.plant.multibody.use_sampled_output_ports) else 0.0
     else:
         d = float(delay)
+    extra = actuation_delay_steps(s) if delay is None else 0
+    if extra:  # the perturbation's delay line (builder), in plant steps
+        d += extra * h
+        notes.append(f"actuation delay (perturbation): {extra * h * 1e3:g} ms more")
     if not (math.isfinite(d) and 0.0 <= d < T):
         raise AnalysisError(f"{where}: delay {d!r} s must be in [0, period {T}) "
                             "(plant.time_step must be smaller than controller.period)")

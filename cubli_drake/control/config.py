@@ -58,6 +58,9 @@ class Lqr(ControllerCommon):
     weights: LqrWeights = field(default_factory=LqrWeights)
     integrator: bool = False
     continuous: bool = False  # design in continuous time (default: discrete at period)
+    # The designed gain K times this (1: the design); a deliberately detuned controller
+    # for robustness studies (cubli-drake robustness).
+    gain_scale: float = 1.0
 
 
 @dataclass

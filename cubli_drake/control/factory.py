@@ -10,6 +10,7 @@ their papers feed them.
   the spec (ETH: six), raw; ``true_state`` on the plant state.
 """
 
+import dataclasses
 import math
 from typing import Optional, Tuple
 
@@ -61,6 +62,8 @@ def make_controller(c, cube: CubePlant, *, gated: bool = False, wheel: int = 0,
         pivot, eq = BALANCE_DESIGN[c.balance]
         design = design_lqr(spec, pivot, eq, period=0.0 if c.continuous else c.period,
                             weights=c.weights, integrator=c.integrator)
+        if c.gain_scale != 1.0:
+            design = dataclasses.replace(design, K=c.gain_scale * design.K)
         R_BM = edge_axle_frame(spec).rotation().matrix() if pivot == "hinge" else None
         return LqrLaw(design, spec.wheel_joints, R_BM, name=name, **common)
     if isinstance(c, (cfg.FeedbackLinearization, cfg.EulerPd)):

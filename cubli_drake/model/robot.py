@@ -67,6 +67,9 @@ class MotorSpec:
     supply_voltage: float = 0.0  # [V]
     current_limit: float = 0.0  # [A]; 0 means none
     torque_limit: float = 0.0  # [N m]; 0 means none
+    # The motor's true K_t (and K_e) over the value above, which the driver assumes: 1 for
+    # a calibrated motor (robustness studies, ``cubli_drake.model.perturbation``).
+    torque_constant_scale: float = 1.0
 
 
 @dataclass
@@ -86,6 +89,9 @@ class ImuMount:
     xyz: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # [m]
     rpy: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # [rad]
     rate: float = 200.0  # [Hz]
+    # The sensor's true frame relative to the mount above, as a rotation vector [rad]: a
+    # mounting error the firmware does not know (the estimators use the mount).
+    misalignment: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 @dataclass
@@ -249,6 +255,7 @@ def _validate_spec(spec: RobotSpec) -> None:
                  "supply_voltage", "current_limit", "torque_limit"):
         _positive(where, f"motor.{name}", getattr(m, name), allow_zero=True)
     _positive(where, "motor.gear_ratio", m.gear_ratio)
+    _positive(where, "motor.torque_constant_scale", m.torque_constant_scale)
     if m.model == "voltage":
         for name in ("torque_constant", "resistance", "supply_voltage"):
             _positive(where, f"motor.{name} (voltage model)", getattr(m, name))
@@ -258,8 +265,8 @@ def _validate_spec(spec: RobotSpec) -> None:
         if imu.name in names:
             raise RobotSpecError(f"{where}: {tag}: duplicate IMU name {imu.name!r}")
         names.add(imu.name)
-        if len(imu.xyz) != 3 or len(imu.rpy) != 3:
-            raise RobotSpecError(f"{where}: {tag}: xyz and rpy need 3 numbers each")
+        if len(imu.xyz) != 3 or len(imu.rpy) != 3 or len(imu.misalignment) != 3:
+            raise RobotSpecError(f"{where}: {tag}: xyz, rpy and misalignment need 3 numbers each")
         _positive(where, f"{tag}.rate", imu.rate)
         side = spec.cube_side
         if any(not (0.0 <= c <= side) for c in imu.xyz):

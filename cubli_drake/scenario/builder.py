@@ -30,7 +30,8 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+from pydrake.systems.primitives import (ConstantVectorSource, DiscreteTimeDelay, LogVectorOutput,
+                                        Multiplexer, TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..control import config as kinds
@@ -49,6 +50,7 @@ from ..model.plant import (
     nearest_support,
     set_equilibrium,
 )
+from ..model.perturbation import perturbed_robot
 from ..model.robot import RobotSpec, load_robot
 from ..station.station import HandHold, Station, StationConfig, make_station
 from ..systems.wiring import Wiring, build_wiring
@@ -98,7 +100,7 @@ class ScenarioDiagram:
     diagram: object
     station: Station
     scenario: Scenario
-    spec: RobotSpec
+    spec: RobotSpec  # the firmware's (nominal) robot; the plant's is cube.robot (plant_robot)
     wiring: Wiring  # the firmware laws outside the station
     initial_state: np.ndarray  # the plant's [q; v] at t = 0
     logs: Optional[SignalLogs] = None  # the logged signals
@@ -134,6 +136,30 @@ class ScenarioDiagram:
 def resolve_robot(s: Scenario) -> RobotSpec:
     """The scenario's robot, a path taken relative to the scenario's file."""
     return load_robot(s.robot, relative_to=s.source or None)
+
+
+def plant_robot(s: Scenario, spec: Optional[RobotSpec] = None) -> RobotSpec:
+    """The robot the plant is built from: the scenario's (``spec``, else
+    ``resolve_robot``) as ``s.perturbation`` makes it (``model.perturbation``); the
+    firmware keeps the nominal spec.  The station and the closed-loop analysis both take
+    their plant from here."""
+    spec = spec if spec is not None else resolve_robot(s)
+    return spec if s.perturbation is None else perturbed_robot(spec, s.perturbation)
+
+
+def actuation_delay_steps(s: Scenario) -> int:
+    """The perturbation's actuation delay in plant steps (a delay line at the plant's
+    step between the commands and the station); 0 without one."""
+    d = 0.0 if s.perturbation is None else s.perturbation.actuation_delay
+    if d == 0.0:
+        return 0
+    h = s.plant.multibody.time_step
+    where = s.source or s.name or "scenario"
+    n = d / h if h > 0 else math.nan
+    if not (h > 0 and abs(n - round(n)) <= 1e-6 * max(1.0, n)):
+        raise ScenarioError(f"{where}: perturbation.actuation_delay: {d!r} s must be a whole "
+                            f"number of plant steps (plant.multibody.time_step {h!r} s > 0)")
+    return int(round(n))
 
 
 def initial_plant_state(cube: CubePlant, s: Scenario) -> np.ndarray:
@@ -234,9 +260,13 @@ def build(s: Scenario, meshcat=None, form: str = "board",
             plant_config = s.plant.for_visualizer()
         except PlantConfigError as e:
             raise ScenarioError(f"{where}: meshcat: plant.{e}") from None
-    spec = resolve_robot(s)
-    _, scratch = build_cube_diagram(spec, s.plant)
-    x0 = initial_plant_state(scratch, s)
+    spec = resolve_robot(s)  # the firmware's (nominal) robot
+    real = plant_robot(s, spec)  # the plant's
+    _, scratch = build_cube_diagram(real, s.plant)
+    x0 = initial_plant_state(scratch, s)  # from the real plant's equilibrium
+    # The firmware is designed on the nominal plant.
+    nominal = scratch if real is spec else build_cube_diagram(spec, s.plant)[1]
+    delay_steps = actuation_delay_steps(s)
     period = _period(s, spec)
     h = s.plant.multibody.time_step
     if h > 0:
@@ -251,7 +281,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
     has_controller = not isinstance(c, kinds.NoController)
     estimated = not isinstance(s.estimator, kinds.TrueState)
     commands_brakes = any(x is not None for x in (s.jump, s.catch, s.brake_test))
-    station = make_station(spec, StationConfig(
+    station = make_station(real, StationConfig(
         plant=plant_config, motor=s.motor and has_controller, motor_current="motor_current" in logs,
         imus=estimated, imu_noise=s.sensors.noise,
         imu_config=s.sensors.imu,
@@ -286,7 +316,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
             wheel_angle, wheel_speed = "true_state.wheel_angle", "true_state.wheel_speed"
     if has_controller:
         gated = s.jump is not None or s.catch is not None
-        controller = scenario_controller(s, cube)
+        controller = scenario_controller(s, nominal)
         wheel = controller_wheel(s, spec)
         if estimated and coarse_wheel_speed(spec.encoder):
             axial = float(np.min(mass_properties(spec).wheel_axial))
@@ -316,7 +346,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
             command_src = "jump_supervisor.command"
             signals.update(mode="jump_supervisor.mode", attempts="jump_supervisor.attempts")
         if s.catch is not None:
-            up = equilibrium_pose(cube, s.catch.equilibrium).rotation().matrix().T @ [0.0, 0.0, 1.0]
+            up = equilibrium_pose(nominal, s.catch.equilibrium).rotation().matrix().T @ [0.0, 0.0, 1.0]
             true_q = q_src
             if estimated:
                 raise ScenarioError(f"{where}: catch: runs on the true state (estimator: !TrueState)")
@@ -335,7 +365,15 @@ def build(s: Scenario, meshcat=None, form: str = "board",
 
     # The commands into the station.
     cmd_in = station.GetInputPort("wheel_torque_command")
-    if command_src is not None:
+    if command_src is not None and delay_steps:
+        # The line samples the command at each plant step before the tick's update at the
+        # same instant, which is one step of delay by itself: n - 1 more in its buffer
+        # (measured: tests/test_robustness.py, against the analysis' delay).
+        delay = b.AddSystem(DiscreteTimeDelay(s.plant.multibody.time_step, delay_steps - 1, cmd_in.size()))
+        delay.set_name("actuation_delay")
+        b.Connect(ports[command_src], delay.get_input_port())
+        b.Connect(delay.get_output_port(), cmd_in)
+    elif command_src is not None:
         b.Connect(ports[command_src], cmd_in)
     else:
         zero = b.AddSystem(ConstantVectorSource(np.zeros(cmd_in.size())))

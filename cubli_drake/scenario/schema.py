@@ -32,6 +32,7 @@ from ..laws.base import LawError
 from ..laws.brake import BrakeConfig
 from ..laws.imu import ImuConfig
 from ..laws.supervisor import JumpConfig
+from ..model.perturbation import Perturbation
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from ..model.robot import ROBOT_IDS, shipped_dir
 from ..model.yamlfile import load_typed_file
@@ -122,6 +123,10 @@ class Scenario:
     catch: Optional[Catch] = None
     excitation: Optional[Excitation] = None
     rocking: Optional[HingeRocking] = None  # a prescribed hinge motion (estimator tests)
+    # The real robot's deviation from its spec (masses, centre of mass, motor constant,
+    # IMU mounting, actuation delay); the firmware keeps the nominal design
+    # (cubli_drake.model.perturbation; cubli-drake robustness).  Absent: the nominal plant.
+    perturbation: Optional[Perturbation] = None
     initial: InitialState = field(default_factory=InitialState)
     log_period: float = 0.005  # s
     balance_tolerance_deg: float = 0.5  # "balanced": within this of the equilibrium
@@ -215,6 +220,8 @@ def validate(s: Scenario) -> None:
         if pivot == "ball":
             raise _bad(where, "plant.pivot (!Pid balances on an edge)", pivot, ("hinge", "free"))
     if isinstance(c, kinds.Lqr):
+        if not (math.isfinite(c.gain_scale) and c.gain_scale > 0):
+            raise ScenarioError(f"{where}: controller.gain_scale: {c.gain_scale!r} must be a positive number")
         if c.balance not in kinds.BALANCE_POINTS:
             raise _bad(where, "controller.balance", c.balance, kinds.BALANCE_POINTS)
         try:
@@ -227,6 +234,11 @@ def validate(s: Scenario) -> None:
             raise _bad(where, "controller.balance (on the ball pivot)", c.balance, ("corner",))
     if isinstance(c, kinds.FeedbackLinearization) and pivot == "hinge":
         raise _bad(where, f"plant.pivot (!{type(c).__name__} balances on a corner)", pivot, ("ball", "free"))
+    if s.perturbation is not None:
+        try:
+            s.perturbation.validate("perturbation")
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
     if s.sensors.imu is not None:
         try:
             s.sensors.imu.validate("sensors.imu")

@@ -364,12 +364,17 @@ class MotorLaw:
     driver: Optional[str] = None  # voltage model: compensated | pwm | voltage
     include_inductance: bool = False  # voltage model: the armature current is a state
     time_step: float = 0.0  # of that state: > 0 discrete (exact ZOH), 0 continuous
+    # The motor's true K_t (and K_e) over ``constants``' (which the driver uses): the
+    # spec's ``motor.torque_constant_scale``.  Voltage model: the back-EMF and the torque
+    # per ampere; torque model: the delivered torque per commanded torque.
+    torque_constant_scale: float = 1.0
 
     def validate(self, where: str = "motor") -> None:
         _choice(where, "motor.model", self.model, MOTOR_MODELS)
         self.constants.validate(where)
         self.friction.validate(where)
         _check(where, "time_step", self.time_step)
+        _check(where, "motor.torque_constant_scale", self.torque_constant_scale, positive=True)
         if self.model == "voltage":
             _choice(where, "driver", self.driver, DRIVERS)
 
@@ -400,7 +405,7 @@ class MotorLaw:
 
     def armature_drive(self, voltage, speed):
         """v - K_e w [V], what drives the current through R_m (and L_a)."""
-        return voltage + (-self.constants.back_emf_constant) * speed
+        return voltage + (-(self.torque_constant_scale * self.constants.back_emf_constant)) * speed
 
     def current_rate(self, current, drive):
         """The armature current's next value (discrete state) or its derivative
@@ -425,13 +430,16 @@ class MotorLaw:
             v = self.supply_voltage(command, speed, ops)
             i = (1.0 / c.resistance) * self.armature_drive(v, speed) if current is None else current
             i = ops.clamp(i, -c.max_current, c.max_current)
-            tm = c.torque_constant * i
+            tm = (self.torque_constant_scale * c.torque_constant) * i
             out = {"motor_torque": tm, "current": i, "voltage": v}
         else:
-            tm = ops.clamp(command, -c.max_torque, c.max_torque)
+            tm = ops.clamp(command, -c.max_torque, c.max_torque)  # the driver's current
+            current = (1.0 / c.torque_constant) * tm if c.torque_constant > 0.0 else None
+            if self.torque_constant_scale != 1.0:
+                tm = self.torque_constant_scale * tm
             out = {"motor_torque": tm}
-            if c.torque_constant > 0.0:
-                out["current"] = (1.0 / c.torque_constant) * tm
+            if current is not None:
+                out["current"] = current
         out["friction"] = f
         out["torque"] = tm - f
         return out
@@ -464,9 +472,11 @@ def motor_law(cube, *, model: Optional[str] = None, driver: str = "compensated",
     if model == "voltage":
         _choice(where, "driver", driver, DRIVERS)
         law = MotorLaw("voltage", voltage_constants(spec.motor, back_emf, where), friction,
-                       driver, include_inductance, cube.plant.time_step())
+                       driver, include_inductance, cube.plant.time_step(),
+                       torque_constant_scale=spec.motor.torque_constant_scale)
     else:
-        law = MotorLaw("torque", torque_constants(spec.motor, where), friction)
+        law = MotorLaw("torque", torque_constants(spec.motor, where), friction,
+                       torque_constant_scale=spec.motor.torque_constant_scale)
     law.validate(where)
     return law
 

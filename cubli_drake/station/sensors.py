@@ -12,7 +12,8 @@ from typing import List
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, RandomSource
 from pydrake.systems.sensors import Accelerometer, Gyroscope
@@ -26,8 +27,20 @@ class SensorConfigError(ValueError):
 
 
 def mount_pose(mount: ImuMount) -> RigidTransform:
-    """X_BS, the IMU frame's pose in the body frame."""
+    """X_BS, the IMU frame's pose in the body frame (the mount the firmware knows)."""
     return RigidTransform(RollPitchYaw(mount.rpy), np.asarray(mount.xyz, float))
+
+
+def sensor_pose(mount: ImuMount) -> RigidTransform:
+    """The sensor's true pose in the body frame: the mount rotated by its
+    ``misalignment`` (a rotation vector; zero: the mount itself, to the bit)."""
+    X_BS = mount_pose(mount)
+    rv = np.asarray(mount.misalignment, float)
+    angle = float(np.linalg.norm(rv))
+    if angle == 0.0:
+        return X_BS
+    R = RotationMatrix(AngleAxis(angle, rv / angle))
+    return RigidTransform(X_BS.rotation().multiply(R), X_BS.translation())
 
 
 @dataclass
@@ -43,18 +56,20 @@ class IdealImu:
 
 def add_ideal_imu(builder: DiagramBuilder, cube: CubePlant, mount: ImuMount,
                   rate: float = 0.0) -> IdealImu:
-    """Drake's Accelerometer and Gyroscope at ``mount``, wired to the plant, and (``rate``
-    > 0) the RandomSource of 12 unit Gaussians sampled at ``rate`` that an IMU error law
-    reads."""
+    """Drake's Accelerometer and Gyroscope at ``mount`` (at its true pose,
+    ``sensor_pose``; ``IdealImu.X_BS`` is the mount the firmware knows), wired to the
+    plant, and (``rate`` > 0) the RandomSource of 12 unit Gaussians sampled at ``rate``
+    that an IMU error law reads."""
     side = cube.robot.cube_side
     if any(not (0.0 <= c <= side) for c in mount.xyz):
         raise SensorConfigError(
             f"imu '{mount.name}'.xyz {list(mount.xyz)} lies outside the body [0, {side}]^3")
     plant = cube.plant
     X_BS = mount_pose(mount)
-    accel = builder.AddSystem(Accelerometer(cube.body, X_BS, plant.gravity_field().gravity_vector()))
+    X_true = sensor_pose(mount)
+    accel = builder.AddSystem(Accelerometer(cube.body, X_true, plant.gravity_field().gravity_vector()))
     accel.set_name(f"{mount.name}_accelerometer")
-    gyro = builder.AddSystem(Gyroscope(cube.body, X_BS))
+    gyro = builder.AddSystem(Gyroscope(cube.body, X_true))
     gyro.set_name(f"{mount.name}_gyroscope")
     builder.Connect(plant.get_body_poses_output_port(), accel.get_body_poses_input_port())
     builder.Connect(plant.get_body_spatial_velocities_output_port(), accel.get_body_velocities_input_port())
