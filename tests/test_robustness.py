@@ -225,6 +225,9 @@ def test_a_fragile_controller_has_a_lower_success_fraction():
     # Sensitivity: a larger K_t helps, so its rank correlation with badness is negative.
     assert summary["sensitivity"]["torque_constant_scale"]["spearman"] < -0.8
     assert summary["sensitivity"]["mass_scale"]["spearman"] is None  # not varied
+    # The true-state estimator: the IMU's errors cannot act, and are said to.
+    assert summary["sensitivity"]["accel_bias_x_mg"]["inactive"] is True
+    assert "imu_misalignment_z_deg" in summary["inactive_parameters"]
 
 
 # ------------------------------------------------------------------ the statistics

@@ -180,6 +180,20 @@ def _yaml_list(v) -> str:
     return "[" + ", ".join(repr(float(c)) for c in v) + "]"
 
 
+def inactive_parameters(s: Scenario) -> List[str]:
+    """The parameters that cannot change ``s``'s run: the IMU's with the true state as the
+    estimator (no IMU in the station), the accelerometer bias with ideal sensors
+    (``sensors.noise: false``), the delay where it cannot be drawn (``max_delay_steps``)."""
+    out = []
+    if s.estimator.kind == "true_state":
+        out += [p for p in PARAMETERS if p.startswith(("imu_misalignment", "accel_bias"))]
+    elif not s.sensors.noise:
+        out += [p for p in PARAMETERS if p.startswith("accel_bias")]
+    if max_delay_steps(s) == 0:
+        out.append("actuation_delay_ms")
+    return out
+
+
 def perturbed_scenario(s: Scenario, sample: Sample) -> Scenario:
     """A copy of ``s`` with the sample's overrides applied (validated like ``--set``)."""
     return apply_overrides(copy.deepcopy(s), sample.overrides)
@@ -249,6 +263,7 @@ class RobustnessResult:
     ranges: UncertaintyRanges
     nominal: Optional[dict] = None  # the unperturbed scenario's run (``run_sample``)
     worst: int = WORST_CASES
+    inactive: List[str] = field(default_factory=list)  # ``inactive_parameters``
 
     @property
     def successes(self) -> int:
@@ -284,7 +299,10 @@ class RobustnessResult:
             "sensitivity_method": ("Spearman rank correlation of each parameter with the time "
                                    "to balance, runs that did not balance ranked worst"),
             "sensitivity": sensitivity(X, bad, PARAMETERS),
+            "inactive_parameters": list(self.inactive),
         }
+        for name in self.inactive:  # drawn, but cannot act: a correlation would be chance
+            out["sensitivity"][name] = {"spearman": None, "p_value": None, "inactive": True}
         lin = [r["linear"] for r in self.runs if "linear" in r]
         if lin:
             ok = [v for v in lin if "error" not in v]
@@ -334,7 +352,8 @@ def robustness(scenario: Union[Scenario, str], samples: int = 50, seed: int = 0,
     jobs = [(s, [], linear)] + [(s, d.overrides, linear) for d in draws]
     with JobRunner(processes, scheduler) as runner:
         results = runner.map(run_sample, jobs, label=f"robustness {s.name}")
-    return RobustnessResult(s.name, draws, results[1:], seed, ranges, nominal=results[0])
+    return RobustnessResult(s.name, draws, results[1:], seed, ranges, nominal=results[0],
+                            inactive=inactive_parameters(s))
 
 
 def badness(runs: Sequence[dict]) -> np.ndarray:
@@ -409,7 +428,8 @@ def robustness_table(out: dict) -> str:
             lines.append(f"  linear analysis not applicable: {e}")
     lines.append(f"  sensitivity ({out['sensitivity_method']}):")
     for name, v in out["sensitivity"].items():
-        lines.append(f"    {name:<24} {_fmt(v['spearman'], '+.3f'):>7}  p {_fmt(v['p_value'], '.2g')}")
+        note = "  (cannot act in this scenario)" if v.get("inactive") else ""
+        lines.append(f"    {name:<24} {_fmt(v['spearman'], '+.3f'):>7}  p {_fmt(v['p_value'], '.2g')}{note}")
     lines.append("  worst cases:")
     for w in out["worst_cases"]:
         p = w["parameters"]
@@ -421,17 +441,21 @@ def robustness_table(out: dict) -> str:
 
 
 def markdown_rows(outs: Sequence[dict]) -> str:
-    """One Markdown table row per study summary (``docs/robustness.md``)."""
+    """One Markdown table row per study summary (``docs/robustness.md``).  The most
+    sensitive parameters are those whose rank correlation is significant at 5 % after a
+    Bonferroni correction for the number of parameters (chance correlations are expected
+    otherwise: 13 tests at 5 % find one in every second study)."""
     rows = ["| scenario | N | balanced | success (95 % Wilson) | linear stable | agree | "
-            "worst radius | min delay margin [ms] | most sensitive (Spearman) |",
+            "worst radius | min delay margin [ms] | significant sensitivities (Spearman) |",
             "|---|---|---|---|---|---|---|---|---|"]
     for o in outs:
         lo, hi = o["confidence_interval"]
         lin = o.get("linear") or {}
+        alpha = 0.05 / max(1, len(o["sensitivity"]))
         sens = [(k, v["spearman"]) for k, v in o["sensitivity"].items() if v["spearman"] is not None
-                and v["p_value"] is not None and v["p_value"] < 0.05]
+                and v["p_value"] is not None and v["p_value"] < alpha]
         sens.sort(key=lambda kv: -abs(kv[1]))
-        top = ", ".join(f"{k} {v:+.2f}" for k, v in sens[:2]) or "none at p < 0.05"
+        top = ", ".join(f"{k} {v:+.2f}" for k, v in sens[:3]) or "none significant"
         dm = lin.get("smallest_delay_margin_s")
         rows.append(
             f"| {o['scenario']} | {o['samples']} | {o['successes']} | {o['success_fraction']:.2f} "
