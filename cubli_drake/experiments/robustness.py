@@ -300,6 +300,10 @@ class RobustnessResult:
                                    "to balance, runs that did not balance ranked worst"),
             "sensitivity": sensitivity(X, bad, PARAMETERS),
             "inactive_parameters": list(self.inactive),
+            "runs": [dict(index=smp.index, balanced=bool(r["balanced"]),
+                          time_to_balance_s=r["time_to_balance_s"], max_tilt_deg=r["max_tilt_deg"],
+                          linear_stable=r.get("linear", {}).get("stable"),
+                          parameters=smp.parameters) for smp, r in zip(self.samples, self.runs)],
         }
         for name in self.inactive:  # drawn, but cannot act: a correlation would be chance
             out["sensitivity"][name] = {"spearman": None, "p_value": None, "inactive": True}
