@@ -296,3 +296,17 @@ def test_cli_robustness_json(capsys, tmp_path):
     assert (tmp_path / "rob" / "cube1d_edge_lqr_robustness.json").exists()
     with pytest.raises(SystemExit):
         main(["robustness", "cube1d_edge_lqr", "--samples", "0"])
+
+
+@pytest.mark.slow
+def test_dask_scheduler_runs_the_same_study_as_local_processes():
+    """The same samples on a Dask LocalCluster (--scheduler) and on local processes: the
+    same runs, bit for bit."""
+    distributed = pytest.importorskip("dask.distributed")
+    s = scenario("cube1d_edge_lqr", "duration=1.0")
+    local = robustness(s, samples=2, seed=2, processes=2).summary()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = robustness(s, samples=2, seed=2, scheduler=cluster.scheduler_address).summary()
+    assert remote["runs"] == local["runs"]
+    assert remote["nominal"] == local["nominal"]
