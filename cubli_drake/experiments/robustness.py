@@ -52,7 +52,7 @@ import numpy as np
 
 from ..control.config import ControllerCommon
 from ..laws.imu import G0, ImuConfig
-from ..scenario.schema import Scenario, ScenarioError, apply_overrides, load_scenario
+from ..scenario.schema import Scenario, apply_overrides, load_scenario
 
 WILSON_Z = 1.959963984540054  # the 97.5 % standard normal quantile: a 95 % interval
 WORST_CASES = 5
