@@ -23,12 +23,13 @@ import numpy as np
 
 from ..control.config import NoController
 from ..laws.brake import BrakeConfig
+from ..model.perturbation import Perturbation
 from ..model.plant import PlantConfig, nearest_support
 from ..model.robot import load_robot
 from ..model.stage_design import stage_spin_up
 from ..scenario.builder import build
 from ..scenario.run import run, run_diagram
-from ..scenario.schema import BrakeTest, InitialState, Perturbation, Scenario, diagrams_dir, load_scenario
+from ..scenario.schema import BrakeTest, InitialState, Scenario, diagrams_dir, load_scenario
 
 CHAIN_SCENARIO = "cubli_eth_face_to_corner.yaml"
 

@@ -34,6 +34,7 @@ from ..laws.faults import FAULT_KINDS, Fault, tag, validate_fault
 from ..laws.imu import ImuConfig
 from ..laws.chain import CornerConfig
 from ..laws.supervisor import JumpConfig
+from ..model.perturbation import Perturbation
 from ..model.plant import EQUILIBRIA, PlantConfig, PlantConfigError
 from ..model.robot import ROBOT_IDS, shipped_dir
 from ..model.yamlfile import load_typed_file
@@ -86,18 +87,6 @@ class Catch:
     equilibrium: str = "corner"
     capture_deg: float = 15.0
     brakes: List[int] = field(default_factory=list)
-
-
-@dataclass
-class Perturbation:
-    """The plant (the truth) off its nominal values, for robustness runs: every robot
-    body's mass times ``mass_scale`` (its inertia with it, as a density change) and its
-    rotational inertia about its centre of mass further times ``inertia_scale``.  The
-    designs (controllers, spin-up speeds) keep the nominal robot.  Brake strength:
-    ``brake.friction_torque``."""
-
-    mass_scale: float = 1.0
-    inertia_scale: float = 1.0
 
 
 @dataclass
@@ -242,6 +231,8 @@ def validate(s: Scenario) -> None:
         if pivot == "ball":
             raise _bad(where, "plant.pivot (!Pid balances on an edge)", pivot, ("hinge", "free"))
     if isinstance(c, kinds.Lqr):
+        if not (math.isfinite(c.gain_scale) and c.gain_scale > 0):
+            raise ScenarioError(f"{where}: controller.gain_scale: {c.gain_scale!r} must be a positive number")
         if c.balance not in kinds.BALANCE_POINTS:
             raise _bad(where, "controller.balance", c.balance, kinds.BALANCE_POINTS)
         try:
@@ -254,6 +245,11 @@ def validate(s: Scenario) -> None:
             raise _bad(where, "controller.balance (on the ball pivot)", c.balance, ("corner",))
     if isinstance(c, kinds.FeedbackLinearization) and pivot == "hinge":
         raise _bad(where, f"plant.pivot (!{type(c).__name__} balances on a corner)", pivot, ("ball", "free"))
+    if s.perturbation is not None:
+        try:
+            s.perturbation.validate("perturbation")
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {e}") from None
     if s.sensors.imu is not None:
         try:
             s.sensors.imu.validate("sensors.imu")
@@ -283,11 +279,6 @@ def validate(s: Scenario) -> None:
         if not (isinstance(c, kinds.Lqr) and c.balance == "edge"):
             raise _bad(where, "controller (the chain's edge controller)", type(c).__name__,
                        ("!Lqr {balance: edge}",))
-    if s.perturbation is not None:
-        for key in ("mass_scale", "inertia_scale"):
-            v = getattr(s.perturbation, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ScenarioError(f"{where}: perturbation.{key}: {v!r} must be a positive number")
     if s.catch is not None:
         if s.catch.equilibrium not in EQUILIBRIA[pivot]:
             raise _bad(where, "catch.equilibrium", s.catch.equilibrium, EQUILIBRIA[pivot])
