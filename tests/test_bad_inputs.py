@@ -311,8 +311,8 @@ def test_a_rerun_replaces_the_scenarios_old_files_and_keeps_the_others(tmp_path)
     code, err = _cli(["simulate", EDGE, "--duration", "0.2", "--quiet", "--out", str(out)])
     assert code == 0, err
     assert sorted(p.name for p in out.iterdir()) == [
-        "cube1d_edge_lqr.png", "cube1d_edge_lqr_logs.npz", "cube1d_edge_lqr_summary.json",
-        "other_summary.json"]
+        "cube1d_edge_lqr.png", "cube1d_edge_lqr_diagram.dot", "cube1d_edge_lqr_diagram.svg",
+        "cube1d_edge_lqr_logs.npz", "cube1d_edge_lqr_summary.json", "other_summary.json"]
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
     assert json.loads((out / "cube1d_edge_lqr_summary.json").read_text())["duration_s"] == 0.2
 

@@ -4,6 +4,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -112,6 +113,10 @@ def test_simulate_json_keys_and_logs(tmp_path):
     logs = np.load(tmp_path / "cube1d_edge_lqr_logs.npz")
     assert logs["tilt_rad"].shape == logs["time_s"].shape
     assert abs(np.degrees(logs["tilt_rad"][0]) - 5.0) < 0.1
+    # the same set of files as the demo, each listed in the summary where it was written
+    assert set(out["files"]) == {"logs", "figure", "diagram", "diagram_svg"}
+    assert all(Path(f).parent == tmp_path and Path(f).is_file() for f in out["files"].values())
+    assert "digraph" in Path(out["files"]["diagram"]).read_text()
 
 
 def test_simulate_a_shipped_scenario_by_name_with_overrides():
