@@ -308,6 +308,11 @@ def _analyze_scenario(args) -> int:
             print(f"    empirical  {emp:.2f} deg recovered, first failure "
                   f"{'-' if fail is None else f'{fail:.2f} deg'} ({out.get('empirical_runs')} runs)"
                   + ("; bounded by the controller's fall cut-off" if out.get("empirical_limited_by_fall_limit") else ""))
+        for name, d in (out.get("empirical_directions") or {}).items():
+            print(f"    toward {name:<5} tilt {d['tilt_recovered_deg']:.2f} deg ({d['tilt_limited_by']}; "
+                  f"{d['tilt_recovered_without_fall_latch_deg']:.2f} deg without the latch, floor at "
+                  f"{d['floor_contact_deg']:.2f} deg), rate {d['rate_recovered_rad_s']:.2f} rad/s "
+                  f"({d['rate_limited_by']})")
     return 0 if out["stable"] else 3
 
 

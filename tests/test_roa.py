@@ -179,9 +179,10 @@ def test_empirical_roa_of_a_corner_scenario_brackets_recovery():
     runs either side of the bracket recover and fall."""
     s = load_scenario(diagrams_dir() / "cubli_usp_corner_fl.yaml")
     s.duration = 3.0
-    r = roa.roa_analysis(s, resolution_deg=2.0)
+    r = roa.roa_analysis(s, resolution_deg=2.0, directions=False)
     out = r.summary()
     assert out["roa_certified_deg"] is None and out["certified_inside_empirical"] is None
+    assert out["certificate_note"].startswith(roa.CORNER_NOTE) and "empirical_directions" not in out
     lo, hi = out["roa_empirical_deg"], out["empirical_first_failure_deg"]
     assert 10.0 <= lo < hi <= lo + 2.0 + 1e-9
     # It recovers up to the 39 deg fall cut-off of paper 000 section 4.2: the latch bounds it.

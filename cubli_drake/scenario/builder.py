@@ -25,7 +25,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 from pydrake.common import RandomGenerator
-from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -170,7 +170,8 @@ def initial_plant_state(cube: CubePlant, s: Scenario) -> np.ndarray:
         plant.SetFreeBodyPose(pc, cube.body, RigidTransform(R.rotation(), [0.0, 0.0, lift]))
     else:
         X = equilibrium_pose(cube, ini.equilibrium)
-        R = RotationMatrix.MakeXRotation(tilt).multiply(X.rotation())
+        axis = np.asarray(ini.tilt_axis or [1.0, 0.0, 0.0], float)
+        R = RotationMatrix(AngleAxis(tilt, axis / np.linalg.norm(axis))).multiply(X.rotation())
         if pivot == "ball":
             cube.pivot_joint.set_angles(pc, RollPitchYaw(R).vector())
             cube.pivot_joint.set_angular_velocity(pc, w)

@@ -46,6 +46,9 @@ class ScenarioError(ValueError):
 class InitialState:
     equilibrium: str = "upright"
     tilt_deg: float = 0.0  # a rotation about the world x axis away from the equilibrium
+    # Ball and free pivots: the horizontal world axis of that rotation instead of x
+    # (normalized; e.g. toward a face or an edge of a cube on its corner).  Empty: x.
+    tilt_axis: List[float] = field(default_factory=list)
     angular_velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s, world
     wheel_speed: List[float] = field(default_factory=list)  # rad/s; empty = zero
     # A hand holds the robot at its initial pose until then [s] (hinge and ball pivots),
@@ -261,6 +264,11 @@ def validate(s: Scenario) -> None:
     if len(s.initial.angular_velocity) != 3:
         raise ScenarioError(f"{where}: initial.angular_velocity needs 3 numbers, got "
                             f"{s.initial.angular_velocity!r}")
+    axis = s.initial.tilt_axis
+    if axis and (pivot == "hinge" or len(axis) != 3 or abs(axis[2]) > 1e-9
+                 or math.hypot(axis[0], axis[1]) < 1e-9):
+        raise ScenarioError(f"{where}: initial.tilt_axis: {axis!r} needs the ball or free pivot and "
+                            "3 numbers [x, y, 0] of a nonzero horizontal axis")
     if s.initial.orientation and (pivot != "free" or len(s.initial.orientation) != 4):
         raise ScenarioError(f"{where}: initial.orientation: {s.initial.orientation!r} needs the free "
                             "pivot and 4 numbers [w, x, y, z]")
@@ -278,7 +286,8 @@ def _check_finite(where: str, s: Scenario) -> None:
     ini = s.initial
     numbers = [("initial.tilt_deg", ini.tilt_deg), ("initial.hold_until", ini.hold_until),
                ("initial.height", ini.height)]
-    numbers += [(f"initial.{key}[{i}]", v) for key in ("angular_velocity", "wheel_speed", "orientation")
+    numbers += [(f"initial.{key}[{i}]", v) for key in ("angular_velocity", "wheel_speed", "orientation",
+                                                            "tilt_axis")
                 for i, v in enumerate(getattr(ini, key))]
     for i, d in enumerate(s.disturbances):
         numbers += [(f"disturbances[{i}].start", d.start), (f"disturbances[{i}].duration", d.duration)]

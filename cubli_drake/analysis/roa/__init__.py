@@ -49,6 +49,14 @@ from .certificate import (
     vertex_system,
 )
 from .common import as_scenario, report
+from .corner import (
+    CornerDirection,
+    DirectionalRoa,
+    corner_directions,
+    directional_roa,
+    directional_summary,
+    plot_corner_roa,
+)
 from .empirical import (
     EmpiricalRoa,
     Run,
@@ -64,7 +72,17 @@ __all__ = [
     "closed_loop_from_scenario", "empirical_roa", "pick_solver", "plot_roa_slice",
     "region_of_attraction_level", "roa_analysis", "run_job", "sample_vdot", "sweep_jobs",
     "sweep_scenario", "taylor_remainder_slope", "taylor_sin", "vertex_system",
+    "CornerDirection", "DirectionalRoa", "corner_directions", "directional_roa",
+    "directional_summary", "plot_corner_roa", "CORNER_NOTE",
 ]
+
+# Why a corner scenario has no certificate yet (docs/verification.md).
+CORNER_NOTE = ("no Lyapunov certificate for the corner yet: the 3-D loop has no isolated "
+               "equilibrium (a line of equilibria in yaw and wheel angle, and the conserved "
+               "vertical angular momentum: a double eigenvalue 0), so the hinge's form "
+               "(V' < 0 off one point) cannot hold; the polynomial model and the split into "
+               "those directions are built (analysis.roa.corner_loop), the SOS programs on "
+               "it are not (docs/verification.md)")
 
 
 # ----------------------------------------------------------------------------- results
@@ -78,6 +96,7 @@ class RoaResult:
     wall_time_s: float = 0.0
     source: object = None  # the Scenario analysed
     certificate_note: str = ""
+    directions: Optional[dict] = None  # corner scenarios: DirectionalRoa by direction name
 
     def summary(self) -> dict:
         """One JSON-ready object; keys ``roa_certified_deg``, ``roa_empirical_deg``,
@@ -101,6 +120,8 @@ class RoaResult:
         else:
             out["roa_empirical_deg"] = None
             out["certified_inside_empirical"] = None
+        if self.directions is not None:
+            out["empirical_directions"] = directional_summary(self.directions)
         out["model"] = ("continuous loop, true state, sin -> Taylor polynomial with a "
                         "Lagrange-remainder bound, saturation as a sector bound; the "
                         "empirical sweep runs the scenario's sampled-data diagram")
@@ -110,7 +131,8 @@ class RoaResult:
 
 def roa_analysis(scenario, *, taylor_order: int = 3, solver: Optional[str] = None,
                  gain: str = "continuous", empirical: bool = True, resolution_deg: float = 0.1,
-                 processes: Optional[int] = None, progress: bool = False) -> RoaResult:
+                 processes: Optional[int] = None, progress: bool = False,
+                 directions: bool = True) -> RoaResult:
     """Both regions of attraction of a scenario.  ``scenario``: a path to a YAML file or a
     Scenario.
 
@@ -122,6 +144,9 @@ def roa_analysis(scenario, *, taylor_order: int = 3, solver: Optional[str] = Non
     ``Clarabel`` | ``CSDP`` | ``SCS`` (default: the first available).  gain: see
     ``closed_loop_from_scenario``.  empirical: False skips the simulation sweep.
     processes: the sweep's pool size (default: all local cores).  progress: to stderr.
+    directions: for a corner scenario also the region by direction, in tilt and rate,
+    with and without the fall latch (``corner.directional_roa``; ``empirical_directions``
+    in the summary).
     Raises ValueError for a jump scenario (it starts lying, not tilted from balance).
     """
     t0 = time.perf_counter()
@@ -134,13 +159,21 @@ def roa_analysis(scenario, *, taylor_order: int = 3, solver: Optional[str] = Non
         loop = closed_loop_from_scenario(s, gain=gain)
         cert = certify(loop, taylor_order=taylor_order, solver=solver, progress=progress)
     except NotImplementedError as e:
-        note = f"no Lyapunov certificate: {e}"
+        note = f"{CORNER_NOTE}; {e}" if _on_corner(s) else f"no Lyapunov certificate: {e}"
         report(progress, note)
     else:
         report(progress, f"certified {math.degrees(cert.certified_tilt):.2f} deg "
                          f"(rho {cert.rho:.4g}, {cert.solver}, {cert.wall_time_s:.1f} s)")
     emp = empirical_roa(s, resolution_deg, processes=processes, progress=progress) if empirical else None
-    return RoaResult(s.name, cert, emp, time.perf_counter() - t0, source=s, certificate_note=note)
+    dirs = None
+    if empirical and directions and _on_corner(s):
+        dirs = directional_roa(s, processes=processes, progress=progress)
+    return RoaResult(s.name, cert, emp, time.perf_counter() - t0, source=s, certificate_note=note,
+                     directions=dirs)
+
+
+def _on_corner(s) -> bool:
+    return s.plant.pivot == "ball" and s.initial.equilibrium == "corner"
 
 
 # ------------------------------------------------------------------------------ figure

@@ -40,6 +40,8 @@ class Run:
     balanced: bool
     fallen: bool
     max_tilt_deg: float
+    max_torque_Nm: float = math.nan  # the largest wheel torque applied
+    note: str = ""
 
 
 @dataclass
@@ -86,15 +88,29 @@ def sweep_jobs(s: Scenario, initial: Sequence[Tuple[float, float]]) -> List[tupl
 
 
 def run_job(args) -> Run:
-    """One simulation from (scenario YAML, tilt [deg], hinge rate [rad/s]); runs in a
-    worker."""
+    """One simulation from (scenario YAML, tilt [deg], rate [rad/s]); runs in a worker.
+    The rate is about the tilt's axis (the hinge, or ``initial.tilt_axis``, default world
+    x), in the tilt's sense."""
     text, tilt_deg, rate = args
     s = yaml_load_typed(schema=Scenario, data=text)
     s.initial.tilt_deg = float(tilt_deg)
-    s.initial.angular_velocity = [float(rate), 0.0, 0.0]
-    out = run(s).summary()
+    axis = np.asarray(s.initial.tilt_axis or [1.0, 0.0, 0.0], float)
+    s.initial.angular_velocity = (float(rate) * axis / np.linalg.norm(axis)).tolist()
+    try:
+        out = run(s).summary()
+    except RuntimeError as e:
+        # A ball pivot's roll-pitch-yaw joint is singular with the body x axis vertical:
+        # on a cube's corner only beyond 54.7 deg of tilt, past the floor in every
+        # direction (the ball-pivot plant has no floor).  A run that gets there has fallen.
+        # Without the fall latch (``corner.NO_LATCH_DEG``) a corner law keeps pushing as
+        # the cube falls over, until its torque or the plant's state is no longer finite.
+        text = str(e)
+        if "singularity" not in text and "NaN" not in text:
+            raise
+        return Run(float(tilt_deg), float(rate), False, True, math.nan, math.nan,
+                   f"the simulation stopped: {text.splitlines()[0][:120]}")
     return Run(float(tilt_deg), float(rate), bool(out["balanced"]), bool(out["fallen"]),
-               float(out["max_tilt_deg"]))
+               float(out["max_tilt_deg"]), float(out.get("max_torque_Nm", math.nan)))
 
 
 def floor_deg(s: Scenario) -> float:
@@ -120,24 +136,43 @@ def empirical_roa(scenario, resolution_deg: float = 0.1, grid_deg: Optional[Sequ
     floor = floor_deg(s)
     grid = sorted(grid_deg) if grid_deg is not None else list(np.arange(5.0, floor - 1e-9, 5.0))
     with JobRunner(processes, progress=progress) as pool:
-        runs = pool.map(run_job, sweep_jobs(s, [(g, 0.0) for g in grid]),
-                        f"{s.name}: grid of {len(grid)} tilts")
-        lo, hi = _bracket(runs)
-        report(progress, f"{s.name}: grid bracket [{lo:.2f}, {hi:.2f}] deg")
-        k = 0
-        while math.isfinite(hi) and hi - lo > resolution_deg + 1e-9:
-            pts = np.linspace(lo, hi, pool.workers + 2)[1:-1]
-            runs += pool.map(run_job, sweep_jobs(s, [(p, 0.0) for p in pts]), f"{s.name}: round {k + 1}")
-            lo, hi = _bracket(runs)
-            k += 1
-            report(progress, f"{s.name}: bisection round {k}: [{lo:.3f}, {hi:.3f}] deg")
+        lo, hi, runs = bisect_recovery(pool, s, grid, "tilt", resolution_deg, progress)
     odd = sorted(r.tilt_deg for r in runs if r.balanced and r.tilt_deg > hi)
     return EmpiricalRoa(s.name, lo, hi, resolution_deg, runs, odd, pool.workers,
                         time.perf_counter() - t0,
                         fall_limit_deg=getattr(s.controller, "fall_limit_deg", math.inf))
 
 
-def _bracket(runs: List[Run]) -> Tuple[float, float]:
-    hi = min((r.tilt_deg for r in runs if not r.balanced), default=math.inf)
-    lo = max((r.tilt_deg for r in runs if r.balanced and r.tilt_deg < hi), default=0.0)
+def bisect_recovery(pool: JobRunner, s: Scenario, grid: Sequence[float], along: str,
+                    resolution: float, progress: bool = False) -> Tuple[float, float, List[Run]]:
+    """(lo, hi, runs): the largest ``along`` value (``tilt`` [deg] at zero rate, or
+    ``rate`` [rad/s] at zero tilt) that recovers below the first that does not, on the
+    ``grid``, then bisected on ``pool`` (processes + 1 parts a round) until hi - lo <=
+    ``resolution``.  ``s``: a ``sweep_scenario``."""
+    if along not in ("tilt", "rate"):
+        raise ValueError(f"along: {along!r} is not 'tilt' or 'rate'")
+
+    def point(v):
+        return (float(v), 0.0) if along == "tilt" else (0.0, float(v))
+
+    def key(r: Run) -> float:
+        return r.tilt_deg if along == "tilt" else r.rate
+
+    runs = pool.map(run_job, sweep_jobs(s, [point(g) for g in sorted(grid)]),
+                    f"{s.name}: grid of {len(grid)} {along}s")
+    lo, hi = _bracket(runs, key)
+    report(progress, f"{s.name}: grid bracket [{lo:.3f}, {hi:.3f}] ({along})")
+    k = 0
+    while math.isfinite(hi) and hi - lo > resolution + 1e-9:
+        pts = np.linspace(lo, hi, pool.workers + 2)[1:-1]
+        runs += pool.map(run_job, sweep_jobs(s, [point(p) for p in pts]), f"{s.name}: round {k + 1}")
+        lo, hi = _bracket(runs, key)
+        k += 1
+        report(progress, f"{s.name}: bisection round {k}: [{lo:.3f}, {hi:.3f}] ({along})")
+    return lo, hi, runs
+
+
+def _bracket(runs: List[Run], key=lambda r: r.tilt_deg) -> Tuple[float, float]:
+    hi = min((key(r) for r in runs if not r.balanced), default=math.inf)
+    lo = max((key(r) for r in runs if r.balanced and key(r) < hi), default=0.0)
     return lo, hi
