@@ -166,3 +166,19 @@ def test_the_corner_loop_has_a_line_of_equilibria_and_a_conserved_momentum(loop)
             rate = (Hz(z + h * zdot) - Hz(z - h * zdot)) / (2 * h)
             # the torque phi n is internal; h scales a torque perpendicular to up_B
             assert abs(rate) < 1e-6 * (1 + np.linalg.norm(zdot))
+
+
+def test_rate_sweep_releases_at_once_with_the_true_state():
+    """A hand hold would absorb an initial rate: the rate sweep releases at t = 0 with
+    the controller on and the true state; the tilt sweep keeps the scenario's hold."""
+    from cubli_drake.control import config as cfg
+    from cubli_drake.analysis.roa.empirical import sweep_scenario
+
+    s = sweep_scenario(load_scenario(USP))
+    d = corner.corner_directions(s)[0]
+    rate, tilt = corner._directed(s, d, "rate"), corner._directed(s, d, "tilt", 90.0)
+    assert rate.initial.hold_until == 0 and rate.controller.start == 0
+    assert isinstance(rate.estimator, cfg.TrueState)
+    assert tilt.initial.hold_until == s.initial.hold_until == 1.0
+    assert tilt.controller.fall_limit_deg == 90.0 and s.controller.fall_limit_deg == 39.0
+    assert tilt.initial.tilt_axis == d.tilt_axis.tolist()
