@@ -78,8 +78,8 @@ __all__ = [
 
 # Why a corner scenario has no certificate yet (docs/verification.md).
 CORNER_NOTE = ("no Lyapunov certificate for the corner yet: the 3-D loop has no isolated "
-               "equilibrium (a line of equilibria in yaw and wheel angle, and the conserved "
-               "vertical angular momentum: a double eigenvalue 0), so the hinge's form "
+               "equilibrium (every yaw is one, with the wheel angles where the controller "
+               "feeds them back, and the vertical angular momentum is conserved), so the hinge's form "
                "(V' < 0 off one point) cannot hold; the polynomial model and the split into "
                "those directions are built (analysis.roa.corner_loop), the SOS programs on "
                "it are not (docs/verification.md)")
