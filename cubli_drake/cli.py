@@ -316,6 +316,15 @@ def _analyze_scenario(args) -> int:
     return 0 if out["stable"] else 3
 
 
+def _print_summary(summary: dict, as_json: bool) -> None:
+    """A command's summary on stdout: one JSON line, or one ``key value`` row per entry."""
+    if as_json:
+        print(dumps(summary))
+    else:
+        for key, value in summary.items():
+            print(f"  {key:<26} {value}")
+
+
 def write_run(out, sd, result, meshcat) -> dict:
     """Write a finished run into the output folder ``out`` (before its commit): the logs
     (``.npz``), the figure, the Meshcat recording (with a Meshcat), the diagram that ran
@@ -365,11 +374,7 @@ def cmd_simulate(args) -> int:
             print(f"[simulate] logs written to {out.target}", file=sys.stderr)
         else:
             summary = result.summary()
-    if args.json:
-        print(dumps(summary))
-    else:
-        for key, value in summary.items():
-            print(f"  {key:<26} {value}")
+    _print_summary(summary, args.json)
     return 0
 
 
@@ -497,11 +502,7 @@ def cmd_play(args) -> int:
     summary = {"scenario": scenario.name, "played_s": session.played, "pushes": session.push_count,
                "gains": dict(zip(session.sd.controller.gain_names(), session.gains.tolist())),
                **session.readout()}
-    if args.json:
-        print(dumps(summary))
-    else:
-        for key, value in summary.items():
-            print(f"  {key:<26} {value}")
+    _print_summary(summary, args.json)
     return 0
 
 

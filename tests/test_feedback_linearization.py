@@ -600,7 +600,7 @@ def test_saturation(cls):
     c = make_law(cls, friction_compensation=False)
     raw = c.torque_law(q, w, np.zeros(3), np.zeros(3), c.reference_at(0.0))
     assert np.max(np.abs(raw)) > 0.5
-    tau, fallen, _ = c.output(one_tick(c, law_inputs(q, w)), {}, 0.0)
+    tau, fallen = c.output(one_tick(c, law_inputs(q, w)), {}, 0.0)[:2]
     np.testing.assert_allclose(tau, np.clip(raw, -0.5, 0.5), atol=1e-12)
     assert np.max(np.abs(tau)) == 0.5
     assert fallen[0] == 0.0

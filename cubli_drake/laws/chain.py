@@ -137,8 +137,10 @@ class ChainSupervisor(Law):
         self.up_corner = np.asarray(up_corner_B, float)
         self.up_faces = [np.asarray(u, float) for u in up_faces_B]
         self.torque_limit = jump.torque_limit
+        # A triggered jump (``cubli-drake play``'s Jump button) reads its ``go`` through the chain.
         self.inputs = ports(("quaternion", 4), ("angular_velocity", 3), ("wheel_speed", n),
-                            ("edge_torque", n), ("corner_torque", n))
+                            ("edge_torque", n), ("corner_torque", n),
+                            *((("go", 1),) if jump.triggered else ()))
         self.outputs = ports(("command", n), ("brake_command", self.num_brakes), ("edge_enable", 1),
                              ("corner_enable", 1), ("mode", 1), ("attempts", 1),
                              ("corner_attempts", 1))

@@ -297,7 +297,7 @@ def _exported_input(b, name: str, size: int):
 
 
 def _add_chain(wiring: Wiring, s: Scenario, cube: CubePlant, c, inputs: dict, edge_torque: str,
-               where: str) -> ChainSupervisor:
+               where: str, go: dict) -> ChainSupervisor:
     """The whole jump-up (``cubli_drake.laws.chain``): the corner LQR (gated, on the same
     estimate as the edge controller) and the chain supervisor around the jump supervisor.
     The spin-up speeds are the plant's stage thresholds (``model.stage_design``) times the
@@ -315,7 +315,7 @@ def _add_chain(wiring: Wiring, s: Scenario, cube: CubePlant, c, inputs: dict, ed
     _brake_indices(spec, k.brakes, f"{where}: corner")
     jump = JumpSupervisor(spec.num_wheels, controller_wheel(s, spec), edge_axle_frame(spec).rotation().matrix(),
                           jump_config, c.period, torque_limit(c, spec), num_brakes=len(spec.brakes),
-                          brake=b_idx)
+                          brake=b_idx, triggered=bool(go))
     up = {name: equilibrium_pose(cube, name).rotation().matrix().T @ [0.0, 0.0, 1.0]
           for name in ("edge", "corner")}
     faces = [np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])]  # z = 0 or y = 0 face down
@@ -323,7 +323,7 @@ def _add_chain(wiring: Wiring, s: Scenario, cube: CubePlant, c, inputs: dict, ed
     return wiring.add(ChainSupervisor(jump, k, speeds, up["edge"], up["corner"], faces),
                       quaternion=inputs["quaternion"], angular_velocity=inputs["angular_velocity"],
                       wheel_speed=inputs["wheel_speed"], edge_torque=edge_torque,
-                      corner_torque=f"{corner_law.name}.torque")
+                      corner_torque=f"{corner_law.name}.torque", **go)
 
 
 def build(s: Scenario, meshcat=None, form: str = "board",
@@ -428,18 +428,18 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         if any(p.name == "reference_quaternion" for p in controller.outputs):
             signals["reference_quaternion"] = f"{controller.name}.reference_quaternion"
         command_src = f"{controller.name}.torque"
+        go = {}
+        if interactive and s.jump is not None:
+            sources["jump_go"] = _exported_input(b, "jump_go", 1)
+            go = {"go": "jump_go"}
         if s.jump is not None and s.corner is not None:
-            supervisor = _add_chain(wiring, s, cube, c, inputs, command_src, where)
+            supervisor = _add_chain(wiring, s, nominal, c, inputs, command_src, where, go)
             command_src = "chain_supervisor.command"
             signals.update(mode="chain_supervisor.mode", attempts="chain_supervisor.attempts",
                            corner_attempts="chain_supervisor.corner_attempts")
         elif s.jump is not None:
             b_idx = _brake_indices(spec, [0], f"{where}: jump")[0]
             limit = torque_limit(c, spec)
-            go = {}
-            if interactive:
-                sources["jump_go"] = _exported_input(b, "jump_go", 1)
-                go = {"go": "jump_go"}
             supervisor = wiring.add(
                 JumpSupervisor(spec.num_wheels, wheel, edge_axle_frame(spec).rotation().matrix(), s.jump,
                                c.period, limit, num_brakes=len(spec.brakes), brake=b_idx,
