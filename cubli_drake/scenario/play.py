@@ -39,7 +39,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..control import config as kinds
-from ..laws.supervisor import LYING, MODE_NAMES
+from ..laws.chain import CHAIN_MODE_NAMES as MODE_NAMES
+from ..laws.supervisor import LYING
 from ..model import physics
 from ..model.plant import equilibrium_pose, mass_properties
 from ..model.reduced import CubeModel
@@ -149,7 +150,9 @@ class PlaySession:
         nq = cube.plant.num_positions()
         self._wheel_v = [nq + j.velocity_start() for j in cube.wheel_joints]
         self._has_jump = sd.supervisor is not None
-        self._mode_port = sd.ports.get("jump_supervisor.mode")
+        # the supervisor's mode: the jump's, or the whole jump-up's (its modes extend the jump's)
+        self._mode_port = (sd.ports.get(f"{sd.supervisor.name}.mode")
+                           if sd.supervisor is not None else None)
         self._fallen_port = sd.ports[f"{sd.controller.name}.fallen"]
         self.push_count = 0
         self.stopped = False
@@ -336,7 +339,7 @@ class PlaySession:
 
     @property
     def lying(self) -> bool:
-        """The jump supervisor is in LYING."""
+        """The jump (or the whole jump-up's) supervisor is in LYING."""
         return self._mode_port is not None and int(round(self._eval(self._mode_port)[0])) == LYING
 
 
