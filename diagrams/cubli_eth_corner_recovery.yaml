@@ -26,6 +26,10 @@ brake:
 jump:
   spin_up_time: 2.0
   start: 1.0
+  # The catchable band of edge spin-up speeds is narrow (the saturated edge LQR absorbs
+  # little energy): a jump that undershoots by 8.8 deg at 1.00 overshoots the edge at 1.15
+  # (docs/paper-notes.md), so a retry steps up by 7 %, not paper 000's 15 %.
+  retry_factor: 1.07
 corner:
   speed_factor: 1.14
   edge_speed_factor: 1.15

@@ -93,7 +93,7 @@ def test_face_to_corner_chain_reaches_the_corner():
     out = r.summary()
     assert _modes(out) == CHAIN, out["modes"]
     assert out["reached_corner"] and out["balanced"] and not out["fallen"], out
-    assert out["duration_s"] <= 12.0
+    assert out["duration_s"] <= 16.0
     t = {m["mode"]: m["t_s"] for m in out["modes"]}
     # the corner catch: the corner LQR took over within capture_deg of the corner pose
     k = int(np.searchsorted(r.times, t["corner_balance"]))
