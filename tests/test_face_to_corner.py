@@ -15,6 +15,7 @@ from cubli_drake.model.robot import load_robot
 from cubli_drake.model.stage_design import spin_up_threshold, stage_spin_up
 from cubli_drake.model.rotations import hinge_angle_and_rate
 from cubli_drake.model.plant import edge_axle_frame
+from cubli_drake.scenario.builder import build
 from cubli_drake.scenario.run import run
 from cubli_drake.scenario.schema import diagrams_dir, load_scenario
 
@@ -141,6 +142,34 @@ def test_weak_brake_stops_safely():
     assert np.all(r.logs["command"][:, after] == 0.0)
     assert np.all(r.logs["brake_engaged"][:, r.times > t_stop + 0.05][:, 0] == 1.0)
     assert r.tilt[-1] > math.radians(50.0)  # on its face (54.7 deg from the corner pose)
+    last = r.times > r.times[-1] - 0.5
+    assert np.ptp(r.tilt[last]) < math.radians(0.2)  # at rest
+
+
+def test_a_fall_over_the_corner_onto_a_face_it_cannot_jump_from_stops_safely():
+    """A push about world -y tips the cube over its corner the other way, onto a face the
+    jump does not start from (neither z = 0 nor y = 0 down): the supervisor does not jump
+    again, and after ``stop_time`` lying there it stops with every brake commanded and zero
+    torque, the cube at rest on that face."""
+    push = "disturbances=[{start: 7.5, duration: 0.05, torque: [0.0, -1.5, 0.0]}]"
+    s = load_scenario(diagrams_dir() / "cubli_eth_corner_recovery.yaml", [push, "duration=11.5"])
+    r = run(s)
+    out = r.summary()
+    assert _modes(out)[len(CHAIN):] == ["falling", CHAIN_MODE_NAMES[STOPPED]], out["modes"]
+    t_fall, t_stop = out["modes"][-2]["t_s"], out["modes"][-1]["t_s"]
+    assert s.corner.stop_time <= t_stop - t_fall < s.corner.stop_time + 1.0
+    assert out["attempts"] == 1 and not out["balanced"]
+    after = r.times > t_stop + 0.01
+    assert np.all(r.logs["command"][:, after] == 0.0)
+    assert np.all(r.logs["brake_engaged"][:, r.times > t_stop + 0.05][:, 0] == 1.0)
+    # on a face (54.7 deg from the corner's up), and not one of the two the jump starts from
+    assert abs(math.degrees(r.tilt[-1]) - math.degrees(math.acos(1 / math.sqrt(3)))) < 1.0
+    sd = build(s)
+    plant, cube = sd.cube.plant, sd.cube
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, r.states[:, -1])
+    up_B = plant.EvalBodyPoseInWorld(ctx, cube.body).rotation().matrix().T @ [0.0, 0.0, 1.0]
+    assert min(math.degrees(math.acos(min(1.0, abs(up_B @ n)))) for n in ([0, 0, 1.0], [0, 1.0, 0])) > 10.0
     last = r.times > r.times[-1] - 0.5
     assert np.ptp(r.tilt[last]) < math.radians(0.2)  # at rest
 
