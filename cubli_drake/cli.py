@@ -430,7 +430,7 @@ def cmd_robustness(args) -> int:
 
     scenario = load(args)
     result = robustness(scenario, samples=args.samples, seed=args.seed, processes=args.processes,
-                        scheduler=args.scheduler)
+                        scheduler=args.scheduler, progress=not args.quiet)
     out = result.summary()
     if args.out:
         with OutputFolder(args.out, f"{scenario.name}_robustness") as folder:
@@ -656,6 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", default=None, help="a Dask distributed scheduler address")
     s.add_argument("--out", default=None, help="folder for the JSON result")
     s.add_argument("--json", action="store_true")
+    _quiet_arg(s)
     s.set_defaults(func=cmd_robustness)
 
     s = sub.add_parser("demo", help="the main job: cube1d jumps up and balances")

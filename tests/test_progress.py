@@ -82,10 +82,11 @@ def test_quiet_silences_simulate_on_a_terminal():
     assert _cli_stderr(argv + ["--quiet"], FakeTerminal()) == ""
 
 
-def test_quiet_reaches_sweep_and_sysid(monkeypatch):
-    """``--quiet`` turns the sweep's and sysid's bars off (their runs are minutes long,
-    so the commands' own functions are replaced by ones that record the flag)."""
+def test_quiet_reaches_sweep_sysid_and_robustness(monkeypatch):
+    """``--quiet`` turns the sweep's, sysid's and robustness's bars off (their runs are
+    minutes long, so the commands' own functions are replaced by ones that record the flag)."""
     import cubli_drake.analysis.sysid as sysid
+    import cubli_drake.experiments.robustness as robustness
     import cubli_drake.experiments.sweep as sweep
 
     seen = {}
@@ -101,12 +102,14 @@ def test_quiet_reaches_sweep_and_sysid(monkeypatch):
 
     monkeypatch.setattr(sweep, "jump_threshold", fake("sweep"))
     monkeypatch.setattr(sysid, "run_sysid", fake("sysid"))
+    monkeypatch.setattr(robustness, "robustness", fake("robustness"))
     for quiet in (False, True):
         extra = ["--quiet"] if quiet else []
         with contextlib.redirect_stderr(io.StringIO()):
             main(["sweep", "jump-threshold", *extra])
             main(["sysid", "cubli_eth_edge_sysid", "--quick", *extra])
-        assert seen == {"sweep": not quiet, "sysid": not quiet}
+            main(["robustness", "cube1d_edge_lqr", *extra])
+        assert seen == {"sweep": not quiet, "sysid": not quiet, "robustness": not quiet}
 
 
 def test_a_terminal_that_does_not_tell_its_size_still_gets_the_bar():

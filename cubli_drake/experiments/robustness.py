@@ -338,10 +338,11 @@ class RobustnessResult:
 def robustness(scenario: Union[Scenario, str], samples: int = 50, seed: int = 0,
                ranges: Optional[UncertaintyRanges] = None, processes: Optional[int] = None,
                scheduler: Optional[str] = None, linear: bool = True,
-               overrides: Sequence[str] = ()) -> RobustnessResult:
+               overrides: Sequence[str] = (), progress: bool = False) -> RobustnessResult:
     """The study (module docstring) of ``scenario`` (a Scenario, or a file with
     ``overrides``): the nominal run, then ``samples`` perturbed runs on the sweep runner
-    (``processes`` local workers, default all cores, or the Dask ``scheduler``)."""
+    (``processes`` local workers, default all cores, or the Dask ``scheduler``; with
+    ``progress``, the runner's bar on a terminal)."""
     from ..scenario.parallel import JobRunner
 
     s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
@@ -354,7 +355,7 @@ def robustness(scenario: Union[Scenario, str], samples: int = 50, seed: int = 0,
     ranges = ranges or UncertaintyRanges()
     draws = sample_uncertainty(s, samples, seed, ranges)
     jobs = [(s, [], linear)] + [(s, d.overrides, linear) for d in draws]
-    with JobRunner(processes, scheduler) as runner:
+    with JobRunner(processes, scheduler, progress) as runner:
         results = runner.map(run_sample, jobs, label=f"robustness {s.name}")
     return RobustnessResult(s.name, draws, results[1:], seed, ranges, nominal=results[0],
                             inactive=inactive_parameters(s))
