@@ -57,7 +57,7 @@ from ..model.perturbation import perturbed_robot
 from ..model.robot import RobotSpec, load_robot
 from ..model.stage_design import stage_spin_up
 from ..station.station import HandHold, Station, StationConfig, make_station
-from ..systems.wiring import Wiring, build_wiring
+from ..systems.wiring import Wiring, build_wiring, exported_input
 from .schema import Scenario, ScenarioError
 
 STATION_OUTPUTS = ("plant_state", "imus.accel", "imus.gyro", "encoder.angle", "encoder.speed")
@@ -286,16 +286,6 @@ def _check_faults(s: Scenario, spec: RobotSpec, estimated: bool, commands_brakes
                                     f"{spec.name!r} ({len(spec.brakes)} brakes)")
 
 
-def _exported_input(b, name: str, size: int):
-    """An input of the scenario's diagram named ``name``, as a source (a PassThrough)."""
-    from pydrake.systems.primitives import PassThrough
-
-    through = b.AddSystem(PassThrough(size))
-    through.set_name(name)
-    b.ExportInput(through.get_input_port(), name)
-    return through.get_output_port()
-
-
 def _add_chain(wiring: Wiring, s: Scenario, cube: CubePlant, c, inputs: dict, edge_torque: str,
                where: str, go: dict) -> ChainSupervisor:
     """The whole jump-up (``cubli_drake.laws.chain``): the corner LQR (gated, on the same
@@ -402,7 +392,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         gated = s.jump is not None or s.catch is not None
         controller = scenario_controller(s, nominal, tunable=interactive)
         if interactive:
-            sources["controller_gains"] = _exported_input(b, "controller_gains", controller.num_gains())
+            sources["controller_gains"] = exported_input(b, "controller_gains", controller.num_gains())
             inputs_extra = {"gains": "controller_gains"}
         else:
             inputs_extra = {}
@@ -430,7 +420,7 @@ def build(s: Scenario, meshcat=None, form: str = "board",
         command_src = f"{controller.name}.torque"
         go = {}
         if interactive and s.jump is not None:
-            sources["jump_go"] = _exported_input(b, "jump_go", 1)
+            sources["jump_go"] = exported_input(b, "jump_go", 1)
             go = {"go": "jump_go"}
         if s.jump is not None and s.corner is not None:
             supervisor = _add_chain(wiring, s, nominal, c, inputs, command_src, where, go)

@@ -30,7 +30,7 @@ from ..laws.controller import NONE, SHUTDOWN_REASONS
 from ..laws.faults import tag
 from ..laws.supervisor import BALANCE, BRAKE, STOPPED
 from ..model.plant import equilibrium_pose
-from ..model.rotations import quat_to_rotation, rpy_from_rotation, tilt_error
+from ..model.rotations import quat_to_rotation, rpy_from_rotation, tilt_between, tilt_error
 from .schema import Scenario
 
 RPM = 60.0 / (2 * math.pi)
@@ -176,9 +176,9 @@ def score(sd, context, wall: float) -> SimulationResult:
         R = plant.EvalBodyPoseInWorld(scratch, cube.body).rotation().matrix()
         R_true.append(R)
         up = R.T @ [0, 0, 1.0]
-        tilt[k] = math.acos(max(-1.0, min(1.0, float(up @ up0))))
+        tilt[k] = tilt_between(up, up0)
         if tilt_edge is not None:
-            tilt_edge[k] = math.acos(max(-1.0, min(1.0, float(up @ up_edge))))
+            tilt_edge[k] = tilt_between(up, up_edge)
         attitude[:, k] = rpy_from_rotation(R @ R_WE.T)
         w_W[:, k] = plant.EvalBodySpatialVelocityInWorld(scratch, cube.body).rotational()
         body_rate[:, k] = R.T @ w_W[:, k]

@@ -46,6 +46,7 @@ from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
     Multiplexer,
+    PassThrough,
     TrajectoryAffineSystem,
     TrajectorySource,
 )
@@ -57,7 +58,7 @@ from ..laws.faults import SignalFault, windows_on
 from ..laws.imu import ImuConfig, ImuErrors
 from ..model.plant import CubePlant, PlantConfig, add_cube_plant, mass_properties
 from ..model.robot import RobotSpec
-from ..systems.wiring import Wiring, build_wiring
+from ..systems.wiring import Wiring, build_wiring, exported_input
 from .drive import DriveInputs, make_motor, motor_law
 from .sensors import add_ideal_imu, add_wheel_state_selector
 
@@ -415,16 +416,11 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
             encoder_samples[kind] = f"{fault.name}.signal"
 
     # Motor faults: on the command, between the station's input and the drive.
-    from pydrake.systems.primitives import PassThrough
-
     motor_on = bool(config.motor and n)
     motor_windows = windows_on(config.faults, "motor", size=n,
                                full_command=_full_command(cube) if n else math.nan)
     if motor_windows:
-        command_in = b.AddSystem(PassThrough(n))
-        command_in.set_name("wheel_torque_command")
-        b.ExportInput(command_in.get_input_port(), "wheel_torque_command")
-        sources["wheel_torque_command"] = command_in.get_output_port()
+        sources["wheel_torque_command"] = exported_input(b, "wheel_torque_command", n)
         wiring.add(SignalFault("motor_fault", n, motor_windows, config.period),
                    signal="wheel_torque_command")
 
@@ -436,10 +432,7 @@ def make_station(spec: RobotSpec, config: Optional[StationConfig] = None, form: 
         cfg.validate("brake")
         delays = [cfg.resolved(bs)[0] for bs in brakes]
         holds = [cfg.resolved(bs)[2] for bs in brakes]
-        command = b.AddSystem(PassThrough(len(brakes)))
-        command.set_name("brake_command")
-        b.ExportInput(command.get_input_port(), "brake_command")
-        sources["brake_command"] = command.get_output_port()
+        sources["brake_command"] = exported_input(b, "brake_command", len(brakes))
         brake_src = "brake_command"
         windows = windows_on(config.faults, "brake", size=len(brakes))
         if windows:

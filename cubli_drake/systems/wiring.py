@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Tuple
 
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import PassThrough
 
 from ..laws.base import Law
 from .board import Board
@@ -137,3 +138,12 @@ def build_wiring(builder: DiagramBuilder, wiring: Wiring, sources: Dict[str, obj
             builder.Connect(out[src] if wiring.internal(src) is not None else sources[src],
                             board.GetInputPort(src))
     return out
+
+
+def exported_input(builder: DiagramBuilder, name: str, size: int):
+    """An input of the diagram being built, named ``name``, as a source: a PassThrough
+    named ``name`` whose input is exported; returns its output port (a wiring source)."""
+    through = builder.AddSystem(PassThrough(size))
+    through.set_name(name)
+    builder.ExportInput(through.get_input_port(), name)
+    return through.get_output_port()
